@@ -1,0 +1,169 @@
+"""What every mechanism environment shares: object slots, randomisation, settling, the Problem.
+
+An environment is a class with a ``default_config()`` and a ``layout()`` that places the fixtures
+and the movable objects of one object variant at their canonical poses. :meth:`MechanismEnv.make`
+randomises each movable object (uniform translation within ``jitter_xy`` and yaw within
+``jitter_yaw``, from the seed), builds the scene, and lets it settle with the arm holding its home
+pose, so the initial state is at rest.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+from typing import ClassVar
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from mjx_tamp.errors import ConfigError, check_choice
+from mjx_tamp.geometry import Shape
+from mjx_tamp.robot import panda
+from mjx_tamp.sim import Placed, Scene, SceneSpec, SimOptions, State, Table, build_scene
+from mjx_tamp.symbolic import Atom
+
+from envs.objects import make_object
+
+
+@dataclasses.dataclass(frozen=True)
+class Slot:
+    """A movable object at its canonical pose.
+
+    ``xy`` and ``yaw`` are the canonical position and heading; the object rests with its lowest
+    point ``clearance`` above ``support_z`` (or at ``z`` when given); ``tilt`` (roll, pitch) is
+    applied before the yaw. ``jitter_xy`` ((dx, dy) bounds, m) and ``jitter_yaw`` (rad) default to
+    the config's; objects constrained by fixtures (inside a tunnel) narrow them.
+    """
+
+    name: str
+    model: str
+    xy: tuple[float, float]
+    yaw: float = 0.0
+    support_z: float = 0.0
+    z: float | None = None
+    tilt: tuple[float, float] = (0.0, 0.0)
+    jitter_xy: tuple[float, float] | None = None
+    jitter_yaw: float | None = None
+    clearance: float = 0.0005
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    table: Table = Table()
+    options: SimOptions = SimOptions()
+    jitter_xy: float = 0.05
+    jitter_yaw: float = float(np.deg2rad(15.0))
+    settle_s: float = 1.5
+
+    def __post_init__(self):
+        if not 0 <= self.jitter_xy <= 0.2:
+            raise ConfigError(f"jitter_xy must be in [0, 0.2] m, got {self.jitter_xy}")
+        if not 0 <= self.jitter_yaw <= np.pi:
+            raise ConfigError(f"jitter_yaw must be in [0, pi], got {self.jitter_yaw}")
+        if not 0 <= self.settle_s <= 10:
+            raise ConfigError(f"settle_s must be in [0, 10] s, got {self.settle_s}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Layout:
+    """One variant's fixtures, movable objects, goal and object roles (role -> body name)."""
+
+    slots: tuple[Slot, ...]
+    fixtures: tuple[Placed, ...]
+    goal: frozenset[Atom]
+    roles: dict[str, str]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Problem:
+    """A planning problem: a compiled scene, its settled initial state and a goal.
+
+    ``nominal`` maps each movable object to its randomised pose before settling (pos, quat).
+    """
+
+    env: str
+    variant: str
+    seed: int
+    scene: Scene
+    state: State
+    goal: frozenset[Atom]
+    roles: dict[str, str]
+    nominal: dict[str, tuple[np.ndarray, np.ndarray]]
+    canonical: dict[str, tuple[np.ndarray, float]]
+    config: EnvConfig
+
+
+def _quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    x, y, z, w = Rotation.from_euler("xyz", [roll, pitch, 0.0]).as_quat()
+    r = Rotation.from_euler("z", yaw) * Rotation.from_quat([x, y, z, w])
+    x, y, z, w = r.as_quat()
+    return np.array([w, x, y, z])
+
+
+def _rest_z(shape: Shape, quat: np.ndarray, support_z: float, clearance: float) -> float:
+    w, x, y, z = quat
+    verts = Rotation.from_quat([x, y, z, w]).apply(shape.mesh.vertices)
+    return support_z - verts[:, 2].min() + clearance
+
+
+def check_seed(seed: object) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
+    return int(seed)
+
+
+def settle(scene: Scene, qpos: np.ndarray, seconds: float) -> State:
+    """Simulates ``seconds`` with the arm holding home and the gripper open; returns rest state."""
+    data = mujoco.MjData(scene.model)
+    data.qpos[:] = qpos
+    data.ctrl[: panda.N_ARM] = panda.HOME
+    data.ctrl[panda.N_ARM:] = panda.FINGER_TRAVEL
+    for _ in range(int(round(seconds / scene.model.opt.timestep))):
+        mujoco.mj_step(scene.model, data)
+    return State(data.qpos.copy(), np.zeros(scene.model.nv))
+
+
+class MechanismEnv(abc.ABC):
+    """Base of the six mechanism environments."""
+
+    name: ClassVar[str]
+    variants: ClassVar[tuple[str, ...]]
+    variant_role: ClassVar[str]
+    description: ClassVar[str]
+
+    @classmethod
+    def default_config(cls) -> EnvConfig:
+        return EnvConfig()
+
+    @abc.abstractmethod
+    def layout(self, variant: str, config: EnvConfig) -> Layout:
+        """Fixtures, canonical object slots, goal and roles for one object variant."""
+
+    def make(self, obj: str | None = None, seed: int = 0, config: EnvConfig | None = None
+             ) -> Problem:
+        variant = check_choice(f"object for environment {self.name!r}",
+                               obj if obj is not None else self.variants[0], self.variants)
+        seed = check_seed(seed)
+        config = config or self.default_config()
+        lay = self.layout(variant, config)
+        rng = np.random.default_rng(seed)
+        placed, nominal, canonical = [], {}, {}
+        for s in lay.slots:
+            shape = make_object(s.model)
+            jx, jy = s.jitter_xy if s.jitter_xy is not None else (config.jitter_xy,) * 2
+            jyaw = s.jitter_yaw if s.jitter_yaw is not None else config.jitter_yaw
+            dx, dy = rng.uniform(-jx, jx), rng.uniform(-jy, jy)
+            dyaw = rng.uniform(-jyaw, jyaw)
+            quat = _quat(s.tilt[0], s.tilt[1], s.yaw + dyaw)
+            z = s.z if s.z is not None else _rest_z(shape, quat, s.support_z, s.clearance)
+            pos = np.array([s.xy[0] + dx, s.xy[1] + dy, z])
+            placed.append(Placed(s.name, shape, tuple(pos), tuple(quat)))
+            nominal[s.name] = (pos, quat)
+            canonical[s.name] = (np.array(s.xy), s.yaw)
+        spec = SceneSpec(objects=tuple(placed), fixtures=lay.fixtures, table=config.table,
+                         options=config.options)
+        scene = build_scene(spec)
+        state = settle(scene, scene.initial_qpos(), config.settle_s)
+        return Problem(self.name, variant, seed, scene, state, lay.goal, lay.roles, nominal,
+                       canonical, config)

@@ -1,0 +1,36 @@
+"""center_of_mass: place an object on a small block so that it stays there after release."""
+
+from __future__ import annotations
+
+from mjx_tamp.geometry import Shape, box
+from mjx_tamp.sim import Placed
+from mjx_tamp.symbolic import hand_empty, on
+
+from envs.base import EnvConfig, Layout, MechanismEnv, Slot
+
+BLOCK_XY = (0.55, 0.2)
+BLOCK_HALF = (0.02, 0.02, 0.04)  # a 4 cm x 4 cm top, 8 cm tall
+STAND_XY = (0.45, -0.22)
+STAND_HALF = (0.025, 0.025, 0.05)  # the object starts on this stand, overhanging it all round
+
+
+def pillar(name: str, half) -> Shape:
+    return Shape(name, (box(half),), mass=1.0, friction=0.7, rgba=(0.35, 0.35, 0.4, 1.0))
+
+
+class CenterOfMassEnv(MechanismEnv):
+    name = "center_of_mass"
+    variants = ("plate", "calculator", "document")
+    variant_role = "object"
+    description = "place an object on a small block so it stays after release"
+
+    def layout(self, variant: str, config: EnvConfig) -> Layout:
+        top = 2 * STAND_HALF[2]
+        # On the stand the object may only shift as far as keeps its centre of mass over it.
+        slots = (Slot(variant, variant, xy=STAND_XY, support_z=top, jitter_xy=(0.01, 0.01)),)
+        fixtures = (
+            Placed("block", pillar("block", BLOCK_HALF), (*BLOCK_XY, BLOCK_HALF[2])),
+            Placed("stand", pillar("stand", STAND_HALF), (*STAND_XY, STAND_HALF[2])),
+        )
+        return Layout(slots, fixtures, frozenset({on(variant, "block"), hand_empty()}),
+                      {"object": variant, "block": "block"})

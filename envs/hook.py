@@ -1,0 +1,24 @@
+"""hook: the target lies beyond the arm's reach; pull it closer with a tool, then grasp it."""
+
+from __future__ import annotations
+
+from mjx_tamp.symbolic import holding
+
+from envs.base import EnvConfig, Layout, MechanismEnv, Slot
+
+TARGET_X = 1.0  # beyond reach (IK fails), and within reach after a 25 cm pull
+
+
+class HookEnv(MechanismEnv):
+    name = "hook"
+    variants = ("l_stick", "ladle", "hammer", "spoon", "caliper")
+    variant_role = "tool"
+    description = "grasp a tool, pull an out-of-reach target closer with it, grasp the target"
+
+    def layout(self, variant: str, config: EnvConfig) -> Layout:
+        slots = (
+            Slot(variant, variant, xy=(0.45, -0.22)),
+            Slot("target", "cube", xy=(TARGET_X, 0.05)),
+        )
+        return Layout(slots, (), frozenset({holding("target")}),
+                      {"tool": variant, "target": "target"})

@@ -1,0 +1,165 @@
+"""The object models of the six mechanisms, at realistic sizes (m) and masses (kg).
+
+Every model is built from MJX-collidable convex pieces. The object frame's origin is near the
+object's middle; the z axis is "up" in the object's natural resting pose. Round things (plates,
+bowls, walnuts) are convex prisms or hulls of at most 32 vertices.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjx_tamp.errors import UnknownNameError
+from mjx_tamp.geometry import Shape, box, convex, frustum_vertices, prism_vertices
+
+WOOD = (0.72, 0.53, 0.32, 1.0)
+STEEL = (0.7, 0.72, 0.75, 1.0)
+PLASTIC = (0.2, 0.45, 0.75, 1.0)
+CERAMIC = (0.95, 0.95, 0.92, 1.0)
+PAPER = (0.97, 0.97, 0.9, 1.0)
+RED = (0.8, 0.2, 0.2, 1.0)
+
+
+def _ellipsoid_vertices(rx: float, ry: float, rz: float, rings: int = 4, sectors: int = 7
+                        ) -> np.ndarray:
+    """A convex hull of ``rings * sectors + 2`` points on an ellipsoid (30 by default)."""
+    lat = np.linspace(0, np.pi, rings + 2)[1:-1]
+    lon = np.arange(sectors) * 2 * np.pi / sectors
+    la, lo = np.meshgrid(lat, lon, indexing="ij")
+    pts = np.stack([np.sin(la) * np.cos(lo), np.sin(la) * np.sin(lo), np.cos(la)], -1)
+    pts = pts.reshape(-1, 3)
+    pts = np.concatenate([pts, [[0, 0, 1], [0, 0, -1]]]) * np.array([rx, ry, rz])
+    return pts
+
+
+def plate() -> Shape:
+    """A flat dinner plate, 20 cm across: too wide to grasp across, too thin to grasp flat."""
+    return Shape("plate", (convex(prism_vertices(0.1, 0.006, 16)),), mass=0.35, friction=0.5,
+                 rgba=CERAMIC)
+
+
+def calculator() -> Shape:
+    return Shape("calculator", (box((0.08, 0.0425, 0.008)),), mass=0.15, friction=0.6,
+                 rgba=(0.15, 0.15, 0.17, 1.0))
+
+
+def caliper() -> Shape:
+    """A vernier caliper lying flat: a 23 cm beam with two jaws at one end (they hook)."""
+    return Shape("caliper", (
+        box((0.115, 0.008, 0.003)),
+        box((0.008, 0.022, 0.003), pos=(0.105, 0.03, 0.0)),
+        box((0.008, 0.02, 0.003), pos=(0.07, 0.028, 0.0)),
+    ), mass=0.15, friction=0.5, rgba=STEEL)
+
+
+def document() -> Shape:
+    """An A4 document in a stiff folder (3 mm)."""
+    return Shape("document", (box((0.1485, 0.105, 0.0015)),), mass=0.08, friction=0.5,
+                 rgba=PAPER)
+
+
+def l_stick() -> Shape:
+    """A wooden L-shaped stick: a 32 cm handle with a 12 cm hook at its end."""
+    return Shape("l_stick", (
+        box((0.16, 0.012, 0.012)),
+        box((0.012, 0.06, 0.012), pos=(0.148, 0.072, 0.0)),
+    ), mass=0.12, friction=0.6, rgba=WOOD)
+
+
+def ladle() -> Shape:
+    """A soup ladle lying on its side: a 26 cm handle and a 9 cm bowl."""
+    return Shape("ladle", (
+        box((0.13, 0.008, 0.006)),
+        convex(frustum_vertices(0.045, 0.03, 0.035, 12), pos=(0.165, 0.0, -0.006)),
+    ), mass=0.15, friction=0.5, rgba=STEEL)
+
+
+def hammer() -> Shape:
+    return Shape("hammer", (
+        box((0.14, 0.014, 0.012)),
+        box((0.016, 0.055, 0.016), pos=(0.15, 0.0, 0.004)),
+    ), mass=0.45, friction=0.6, rgba=(0.4, 0.3, 0.2, 1.0))
+
+
+def spoon() -> Shape:
+    """A 25 cm serving spoon: a flat handle and an oval bowl."""
+    return Shape("spoon", (
+        box((0.085, 0.008, 0.004)),
+        convex(prism_vertices(0.022, 0.008, 12, scale_xy=(1.5, 1.0)), pos=(0.115, 0.0, 0.004)),
+    ), mass=0.12, friction=0.5, rgba=STEEL)
+
+
+def box_weight() -> Shape:
+    """A 6 cm cube of 400 g: the lever's heavy object."""
+    return Shape("box", (box((0.03, 0.03, 0.03)),), mass=0.4, friction=0.7, rgba=RED)
+
+
+def dipper() -> Shape:
+    """A water dipper: a handle and a deep cup."""
+    return Shape("dipper", (
+        box((0.08, 0.009, 0.008)),
+        convex(frustum_vertices(0.04, 0.032, 0.055, 12), pos=(0.115, 0.0, -0.008)),
+    ), mass=0.25, friction=0.6, rgba=(0.55, 0.4, 0.25, 1.0))
+
+
+def walnut() -> Shape:
+    """A walnut, 4 cm long: an ellipsoidal hull that rests without rolling away."""
+    return Shape("walnut", (convex(_ellipsoid_vertices(0.02, 0.017, 0.015)),), mass=0.02,
+                 friction=0.8, rgba=(0.55, 0.38, 0.2, 1.0))
+
+
+def wooden_stick() -> Shape:
+    return Shape("wooden_stick", (box((0.15, 0.01, 0.01)),), mass=0.06, friction=0.6, rgba=WOOD)
+
+
+def spatula() -> Shape:
+    return Shape("spatula", (
+        box((0.1, 0.008, 0.005)),
+        box((0.04, 0.03, 0.002), pos=(0.14, 0.0, -0.003)),
+    ), mass=0.1, friction=0.5, rgba=(0.25, 0.25, 0.25, 1.0))
+
+
+def cube(half: float = 0.025, mass: float = 0.1, name: str = "cube") -> Shape:
+    """A small box to fetch (hook and poke targets, slope objects)."""
+    return Shape(name, (box((half, half, half)),), mass=mass, friction=0.6, rgba=PLASTIC)
+
+
+def lever_plate() -> Shape:
+    """A thin 26 cm x 12 cm board: too thin to grasp while it lies flat."""
+    return Shape("board", (box((0.13, 0.06, 0.004)),), mass=0.06, friction=0.7,
+                 rgba=(0.85, 0.75, 0.55, 1.0))
+
+
+LIBRARY = {
+    "plate": plate,
+    "calculator": calculator,
+    "caliper": caliper,
+    "document": document,
+    "l_stick": l_stick,
+    "ladle": ladle,
+    "hammer": hammer,
+    "spoon": spoon,
+    "box": box_weight,
+    "dipper": dipper,
+    "walnut": walnut,
+    "wooden_stick": wooden_stick,
+    "spatula": spatula,
+    "cube": cube,
+    "board": lever_plate,
+}
+
+
+def make_object(name: str) -> Shape:
+    """The object model ``name``; raises :class:`UnknownNameError` listing the models."""
+    if name not in LIBRARY:
+        raise UnknownNameError("object model", name, LIBRARY)
+    return LIBRARY[name]()
+
+
+def slider() -> Shape:
+    """A 5 cm cube with slippery faces: released on the slope it slides down."""
+    return Shape("slider", (box((0.025, 0.025, 0.025)),), mass=0.15, friction=0.25,
+                 rgba=(0.85, 0.65, 0.15, 1.0))
+
+
+LIBRARY["slider"] = slider

@@ -1,0 +1,43 @@
+"""poke: a target sits inside a tunnel the gripper cannot enter; poke it out with a tool."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjx_tamp.geometry import Shape, box
+from mjx_tamp.sim import Placed
+from mjx_tamp.symbolic import holding
+
+from envs.base import EnvConfig, Layout, MechanismEnv, Slot
+
+TUNNEL_XY = (0.55, 0.12)
+INNER = (0.035, 0.12, 0.0275)  # half extents of the opening: x (width), y (length), z (height)
+WALL = 0.01
+
+
+def tunnel() -> Shape:
+    """Two walls and a roof, open along y: 7 cm wide, 5.5 cm high, 24 cm long inside."""
+    w, ln, h = INNER
+    return Shape("tunnel", (
+        box((WALL / 2, ln, h), pos=(-(w + WALL / 2), 0.0, h)),
+        box((WALL / 2, ln, h), pos=(w + WALL / 2, 0.0, h)),
+        box((w + WALL, ln, WALL / 2), pos=(0.0, 0.0, 2 * h + WALL / 2)),
+    ), mass=2.0, friction=0.5, rgba=(0.45, 0.6, 0.45, 1.0))
+
+
+class PokeEnv(MechanismEnv):
+    name = "poke"
+    variants = ("wooden_stick", "spatula", "spoon")
+    variant_role = "tool"
+    description = "poke a target out of a tunnel with a tool, then grasp it"
+
+    def layout(self, variant: str, config: EnvConfig) -> Layout:
+        slots = (
+            Slot(variant, variant, xy=(0.42, -0.25)),
+            # Inside the tunnel the cube can only move as far as the walls allow.
+            Slot("target", "cube", xy=TUNNEL_XY, jitter_xy=(0.006, 0.02),
+                 jitter_yaw=float(np.deg2rad(15.0))),
+        )
+        fixtures = (Placed("tunnel", tunnel(), (TUNNEL_XY[0], TUNNEL_XY[1], 0.0)),)
+        return Layout(slots, fixtures, frozenset({holding("target")}),
+                      {"tool": variant, "target": "target", "tunnel": "tunnel"})

@@ -1,0 +1,1 @@
+"""Mechanism learning (induction, self-play, learned samplers)."""

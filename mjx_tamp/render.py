@@ -1,0 +1,77 @@
+"""Offscreen rendering of states to images (MuJoCo's renderer; ``MUJOCO_GL=egl`` headless)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from mjx_tamp.errors import MjxTampError
+from mjx_tamp.sim.scene import Scene
+from mjx_tamp.sim.state import State
+
+
+def _camera(lookat=(0.5, 0.0, 0.1), distance=1.7, azimuth=120.0, elevation=-28.0
+            ) -> mujoco.MjvCamera:
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = lookat
+    cam.distance, cam.azimuth, cam.elevation = distance, azimuth, elevation
+    return cam
+
+
+class Renderer:
+    """Renders states of one scene; reuse it for many frames (the GL context is costly)."""
+
+    def __init__(self, scene: Scene, width: int = 640, height: int = 480, **camera):
+        try:
+            self._r = mujoco.Renderer(scene.model, height=height, width=width)
+        except Exception as exc:  # no GL: say what to install instead of a ctypes traceback
+            raise MjxTampError(
+                f"offscreen rendering failed ({exc}); install libegl1 and libgl1 and set "
+                "MUJOCO_GL=egl (or osmesa with libosmesa6)") from exc
+        self._scene = scene
+        self._data = mujoco.MjData(scene.model)
+        self._cam = _camera(**camera)
+
+    def frame(self, state: State) -> np.ndarray:
+        """One RGB image (height, width, 3) uint8 of ``state`` (qpos (nq,))."""
+        self._data.qpos[:] = np.asarray(state.qpos, dtype=np.float64)
+        mujoco.mj_forward(self._scene.model, self._data)
+        self._r.update_scene(self._data, self._cam)
+        return self._r.render().copy()
+
+    def close(self) -> None:
+        self._r.close()
+
+    def __enter__(self) -> Renderer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def save_png(image: np.ndarray, path: str | Path) -> Path:
+    from PIL import Image
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(image).save(path)
+    return path
+
+
+def render_png(scene: Scene, state: State, path: str | Path, **kwargs) -> Path:
+    """Renders one state to a PNG file and returns its path."""
+    with Renderer(scene, **kwargs) as r:
+        return save_png(r.frame(state), path)
+
+
+def save_gif(frames: Sequence[np.ndarray], path: str | Path, fps: int = 20) -> Path:
+    import imageio.v2 as imageio
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    imageio.mimsave(path, list(frames), duration=1.0 / fps, loop=0)
+    return path

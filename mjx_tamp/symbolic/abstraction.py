@@ -1,0 +1,92 @@
+"""Contact-mode abstraction: which atoms hold in a state, computed from simulated contacts.
+
+:func:`atoms_from_contacts` turns one state's contact list (from native MuJoCo or MJX) into atoms,
+so both backends share one definition; :func:`abstract` runs MuJoCo's collision detection on a
+batch of states and applies it to each.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from mjx_tamp.sim.scene import GRIPPER, Scene
+from mjx_tamp.sim.state import State
+from mjx_tamp.symbolic.atoms import Atom, hand_empty, holding, in_contact, on
+
+CONTACT_DIST = 2e-3
+"""A geom pair counts as touching when its signed distance is below this (m)."""
+SUPPORT_NORMAL_Z = 0.5
+"""on(a, b) needs the contact normal from b to a within 60 degrees of +z (slopes included)."""
+
+
+def atoms_from_contacts(scene: Scene, geom: np.ndarray, normal: np.ndarray, dist: np.ndarray,
+                        finger_gap: float) -> frozenset[Atom]:
+    """Atoms of one state from its contacts.
+
+    ``geom`` (k, 2) geom ids, ``normal`` (k, 3) contact normals pointing from geom 0 to geom 1,
+    ``dist`` (k,) signed distances; ``finger_gap`` is the opening between the fingers (m).
+    """
+    owner = scene.geom_owner
+    names = scene.body_names
+    grip = len(names) - 1
+    touch = dist < CONTACT_DIST
+    geom, normal = geom[touch], normal[touch]
+    a, b = owner[geom[:, 0]], owner[geom[:, 1]]
+    atoms: set[Atom] = set()
+    left, right = set(), set()
+    n_static = 1 + len(scene.fixture_names)
+    supports: list[tuple[int, int, float]] = []
+    for g, ia, ib, n in zip(geom, a, b, normal, strict=True):
+        if ia < 0 or ib < 0 or ia == ib or (ia < n_static and ib < n_static):
+            continue
+        atoms.add(in_contact(names[ia], names[ib]))
+        if g[0] == scene.left_finger_geom or g[1] == scene.left_finger_geom:
+            left.add(ib if ia == grip else ia)
+        if g[0] == scene.right_finger_geom or g[1] == scene.right_finger_geom:
+            right.add(ib if ia == grip else ia)
+        supports.append((int(ia), int(ib), float(n[2])))
+    held = {i for i in left & right if n_static <= i < grip}
+    if finger_gap < 1e-3:  # closed on nothing: fingers touching each other is not a grasp
+        held = set()
+    for i in held:
+        atoms.add(holding(names[i]))
+    if not held:
+        atoms.add(hand_empty())
+    for ia, ib, nz in supports:
+        # normal points from a to b: b rests on a when it points up, a on b when it points down
+        for top, bottom, up in ((ib, ia, nz), (ia, ib, -nz)):
+            if (up > SUPPORT_NORMAL_Z and n_static <= top < grip and bottom != grip
+                    and top not in held):
+                atoms.add(on(names[top], names[bottom]))
+    return frozenset(atoms)
+
+
+def finger_gap(scene: Scene, qpos: np.ndarray) -> np.ndarray:
+    """Opening between the finger pads (...,) in metres."""
+    return qpos[..., scene.finger_qpos_adr].sum(-1)
+
+
+def contacts_of(model: mujoco.MjModel, data: mujoco.MjData
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The current contacts of native MuJoCo data as (geom (k, 2), normal (k, 3), dist (k,))."""
+    c = data.contact[: data.ncon]
+    return np.asarray(c.geom).reshape(-1, 2), np.asarray(c.frame).reshape(-1, 9)[:, :3], \
+        np.asarray(c.dist).reshape(-1)
+
+
+def abstract(scene: Scene, states: State) -> list[frozenset[Atom]]:
+    """The atoms of each state in a batch (qpos (B, nq) or a single (nq,))."""
+    qpos = np.atleast_2d(np.asarray(states.qpos, dtype=np.float64))
+    data = mujoco.MjData(scene.model)
+    out = []
+    for q in qpos:
+        data.qpos[:] = q
+        data.qvel[:] = 0
+        mujoco.mj_fwdPosition(scene.model, data)
+        geom, normal, dist = contacts_of(scene.model, data)
+        out.append(atoms_from_contacts(scene, geom, normal, dist, float(finger_gap(scene, q))))
+    return out
+
+
+__all__ = ["GRIPPER", "abstract", "atoms_from_contacts", "contacts_of", "finger_gap"]
