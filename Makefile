@@ -6,7 +6,18 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export XLA_FLAGS ?= --xla_force_host_platform_device_count=2
 
-.PHONY: venv demo test lint bench clean
+.PHONY: venv sysdeps demo test lint bench clean
+
+# Headless rendering needs EGL with Mesa's software rasteriser (Debian packages); installed when
+# missing and apt-get is usable (root), otherwise the command to run is printed.
+GL_PKGS := libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri
+sysdeps:
+	@if dpkg -s $(GL_PKGS) >/dev/null 2>&1; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	  echo "installing $(GL_PKGS) for offscreen rendering"; \
+	  DEBIAN_FRONTEND=noninteractive apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(GL_PKGS) >/dev/null; \
+	else echo "warning: rendering needs: sudo apt-get install $(GL_PKGS)"; fi
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -16,10 +27,10 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
-demo: $(STAMP)
+demo: sysdeps $(STAMP)
 	$(VENV)/bin/mjx-tamp demo --out out
 
-test: $(STAMP)
+test: sysdeps $(STAMP)
 	$(PY) -m pytest -q
 
 lint: $(STAMP)

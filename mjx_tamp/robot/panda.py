@@ -69,7 +69,7 @@ def _body_frame(a: float, d: float, alpha: float) -> tuple[np.ndarray, np.ndarra
 
 
 def _fmt(v) -> str:
-    return " ".join(f"{x:.6g}" for x in np.asarray(v, dtype=float).ravel())
+    return " ".join(f"{x:.12g}" for x in np.asarray(v, dtype=float).ravel())
 
 
 def panda_xml(base_pos=(0.0, 0.0, 0.0), gains: Gains = Gains(), arm_collides: bool = False

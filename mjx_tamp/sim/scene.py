@@ -95,7 +95,7 @@ class SceneSpec:
 
 
 def _fmt(v) -> str:
-    return " ".join(f"{x:.6g}" for x in np.asarray(v, dtype=float).ravel())
+    return " ".join(f"{x:.12g}" for x in np.asarray(v, dtype=float).ravel())
 
 
 def _geoms_xml(p: Placed, contype: int, conaffinity: int, mesh_prefix: str) -> tuple[str, str]:
