@@ -14,3 +14,42 @@ __all__ = [
     "in_contact",
     "on",
 ]
+
+from mjx_tamp.symbolic.operators import (  # noqa: E402
+    GroundOp,
+    Lit,
+    Macro,
+    ObjType,
+    OpKind,
+    Schema,
+    SlotKind,
+    Step,
+    basis_schemas,
+    ground,
+    ground_all,
+    ground_op,
+    object_types,
+    symbolic_state,
+)
+from mjx_tamp.symbolic.search import h_add, h_max, h_zero, skeletons  # noqa: E402
+
+__all__ += [
+    "GroundOp",
+    "Lit",
+    "Macro",
+    "ObjType",
+    "OpKind",
+    "Schema",
+    "SlotKind",
+    "Step",
+    "basis_schemas",
+    "ground",
+    "ground_all",
+    "ground_op",
+    "object_types",
+    "h_add",
+    "h_max",
+    "h_zero",
+    "skeletons",
+    "symbolic_state",
+]

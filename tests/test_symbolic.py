@@ -1,0 +1,134 @@
+"""Operators, macros and skeleton search on toy and real problems."""
+
+import itertools
+
+import pytest
+
+import envs
+from envs.macros import REFERENCE_MACROS, reference_macro
+from mjx_tamp.errors import ConfigError, UnknownNameError
+from mjx_tamp.symbolic import (
+    Lit,
+    Macro,
+    ObjType,
+    Pred,
+    Step,
+    abstract,
+    basis_schemas,
+    ground_all,
+    h_add,
+    h_max,
+    h_zero,
+    hand_empty,
+    holding,
+    object_types,
+    on,
+    skeletons,
+    symbolic_state,
+)
+
+BASIS = basis_schemas()
+TOY_OBJECTS = {ObjType.MOVABLE: ("a", "b"), ObjType.TOOL: ("a", "b"),
+               ObjType.SUPPORT: ("table", "a", "b"), ObjType.GRIPPER: ("gripper",)}
+
+
+def replay(init, path):
+    state = init
+    for op in path:
+        assert op.applicable(state), f"{op} yielded while inapplicable"
+        state = op.apply(state)
+    return state
+
+
+def test_strips_semantics_with_wildcard_deletes():
+    ops = {str(o): o for o in ground_all(BASIS.values(), TOY_OBJECTS)}
+    s0 = frozenset({hand_empty(), on("a", "table"), on("b", "table")})
+    grasp = ops["grasp(a)"]
+    assert grasp.applicable(s0)
+    s1 = grasp.apply(s0)
+    assert s1 == frozenset({holding("a"), on("b", "table")})
+    assert not ops["grasp(b)"].applicable(s1)
+    s2 = ops["place(a, b)"].apply(s1)
+    assert s2 == frozenset({hand_empty(), on("a", "b"), on("b", "table")})
+    # no object is its own support, and grounding never binds two roles to one movable
+    assert "place(a, a)" not in ops and "move-with-contact(a, a, table)" not in ops
+
+
+@pytest.mark.parametrize("heuristic", [h_zero, h_max, h_add])
+def test_toy_stack_finds_the_shortest_skeleton_first(heuristic):
+    s0 = frozenset({hand_empty(), on("a", "table"), on("b", "table")})
+    goal = frozenset({on("a", "b"), hand_empty()})
+    ops = ground_all([BASIS["grasp"], BASIS["place"]], TOY_OBJECTS)
+    first = next(skeletons(s0, goal, ops, max_length=4, heuristic=heuristic))
+    assert [str(o) for o in first] == ["grasp(a)", "place(a, b)"]
+
+
+def test_skeletons_come_shortest_first_and_are_applicable():
+    s0 = frozenset({hand_empty(), on("a", "table"), on("b", "table")})
+    goal = frozenset({on("a", "b"), on("b", "table")})
+    ops = ground_all(BASIS.values(), TOY_OBJECTS)
+    paths = list(itertools.islice(skeletons(s0, goal, ops, max_length=4), 50))
+    assert paths and [len(p) for p in paths] == sorted(len(p) for p in paths)
+    for p in paths:
+        assert goal <= replay(s0, p)
+    assert len(set(paths)) == len(paths)
+
+
+def test_unreachable_goal_yields_nothing():
+    s0 = frozenset({hand_empty(), on("a", "table")})
+    goal = frozenset({on("a", "floor")})  # no operator can produce it
+    ops = ground_all(BASIS.values(), TOY_OBJECTS)
+    assert list(skeletons(s0, goal, ops, max_length=5)) == []
+    with pytest.raises(ConfigError, match="max_length"):
+        next(skeletons(s0, goal, ops, max_length=0))
+
+
+def test_macro_composes_its_steps():
+    hook = reference_macro("hook").to_schema(BASIS)
+    assert set(map(str, hook.pre)) == {"(hand-empty)", "(on ?target ?support)"}
+    assert set(map(str, hook.add)) == {"(on ?tool ?support)", "(holding ?target)"}
+    bad = Macro("bad", (("?o", ObjType.MOVABLE), ("?s", ObjType.SUPPORT)),
+                (Step("grasp", ("?o",)), Step("push", ("?o", "?s"))))
+    with pytest.raises(ConfigError, match="earlier step deletes"):
+        bad.to_schema(BASIS)
+    with pytest.raises(UnknownNameError, match="basis operator"):
+        Macro("m", (), (Step("fly", ()),)).to_schema(BASIS)
+    with pytest.raises(ConfigError, match="unbound"):
+        type(hook)("x", hook.kind, (), (Lit(Pred.HOLDING, ("?o",)),), (), ())
+
+
+# The macro skeleton each environment's mechanism needs, as the search must find it.
+EXPECTED = {
+    "edge": "edge(plate, table)",
+    "hook": "hook(l_stick, target, table)",
+    "lever": "lever(box, board)",
+    "poke": "poke(wooden_stick, target, table)",
+    "center_of_mass": "center_of_mass(plate, block)",
+    "slope_blocker": "slope_blocker(wooden_stick, cube, slope)",
+}
+# The shortest skeleton of basis operators only.
+EXPECTED_BASIS = {
+    "edge": ["grasp(plate)"],
+    "hook": ["grasp(target)"],
+    "lever": ["grasp(board)"],
+    "poke": ["grasp(target)"],
+    "center_of_mass": ["grasp(plate)", "place(plate, block)"],
+    "slope_blocker": ["grasp(cube)", "place(cube, slope)"],
+}
+
+
+@pytest.mark.parametrize("name", envs.ALL)
+def test_real_problems_yield_the_known_skeletons(name):
+    p = envs.make(name)
+    init = symbolic_state(abstract(p.scene, p.state)[0])
+    objs = object_types(p.scene)
+    basis_ops = ground_all(BASIS.values(), objs)
+    first = next(skeletons(init, p.goal, basis_ops, max_length=4))
+    assert [str(o) for o in first] == EXPECTED_BASIS[name]
+    macro = REFERENCE_MACROS[name].to_schema(BASIS)
+    ops = basis_ops + ground_all([macro], objs)
+    shortest = [s for s in itertools.islice(skeletons(init, p.goal, ops, max_length=4), 10)
+                if len(s) == 1]
+    assert EXPECTED[name] in [str(s[0]) for s in shortest]
+    for s in shortest:
+        assert p.goal <= replay(init, s)
