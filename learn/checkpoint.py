@@ -1,0 +1,126 @@
+"""Versioned checkpoint directories of learned samplers.
+
+A checkpoint is a directory holding ``weights.msgpack`` (the Flax parameters and data
+standardisers of every slot's model, serialised with ``flax.serialization``) and ``meta.json``
+(format version, mechanism, feature specification, model configs, library versions, training
+metrics, and the weights file's SHA-256). :func:`load` refuses, with a :class:`CheckpointError`
+that says why, a missing or corrupted file, another format version, another mechanism, or
+another feature specification than the caller expects.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from flax import serialization
+
+from learn import mdn
+from learn.training import Fitted, Standardizer
+from mjx_tamp.errors import CheckpointError
+
+FORMAT_VERSION = 1
+WEIGHTS, META = "weights.msgpack", "meta.json"
+
+
+def library_versions() -> dict[str, str]:
+    import flax
+    import jax
+    import mujoco
+    import optax
+
+    import mjx_tamp
+
+    return {"mjx_tamp": mjx_tamp.__version__, "jax": jax.__version__, "flax": flax.__version__,
+            "optax": optax.__version__, "mujoco": mujoco.__version__}
+
+
+def _state(f: Fitted) -> dict:
+    return {"params": f.params,
+            "context_norm": {"mean": np.asarray(f.context_norm.mean),
+                             "std": np.asarray(f.context_norm.std)},
+            "param_norm": {"mean": np.asarray(f.param_norm.mean),
+                           "std": np.asarray(f.param_norm.std)}}
+
+
+def save(directory: str | Path, models: dict[str, Fitted], mechanism: str,
+         feature_spec: dict, extra: dict[str, Any] | None = None) -> Path:
+    """Writes one checkpoint directory; ``models`` maps a slot name to its fitted model."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    blob = serialization.to_bytes({k: _state(f) for k, f in models.items()})
+    (directory / WEIGHTS).write_bytes(blob)
+    meta = {
+        "format_version": FORMAT_VERSION,
+        "mechanism": mechanism,
+        "feature_spec": feature_spec,
+        "models": {k: {"context_dim": f.config.context_dim, "param_dim": f.config.param_dim,
+                       "components": f.config.components, "hidden": list(f.config.hidden),
+                       "metrics": f.metrics} for k, f in models.items()},
+        "versions": library_versions(),
+        "weights_sha256": hashlib.sha256(blob).hexdigest(),
+        **(extra or {}),
+    }
+    (directory / META).write_text(json.dumps(meta, indent=2, default=_json_default))
+    return directory
+
+
+def _json_default(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(f"not JSON serialisable: {type(x)}")
+
+
+def read_meta(directory: str | Path) -> dict:
+    path = Path(directory) / META
+    if not path.is_file():
+        raise CheckpointError(f"no checkpoint at {directory}: {META} is missing")
+    try:
+        meta = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CheckpointError(f"{path} is corrupted: {exc}") from exc
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(f"{path}: format version {meta.get('format_version')!r}, this "
+                              f"mjx_tamp reads version {FORMAT_VERSION}")
+    return meta
+
+
+def load(directory: str | Path, mechanism: str | None = None,
+         feature_spec: dict | None = None) -> tuple[dict[str, Fitted], dict]:
+    """Reads a checkpoint; returns (slot -> Fitted, meta). Checks mechanism and feature spec
+    against the caller's expectation when given."""
+    directory = Path(directory)
+    meta = read_meta(directory)
+    if mechanism is not None and meta.get("mechanism") != mechanism:
+        raise CheckpointError(f"{directory} is a checkpoint of mechanism "
+                              f"{meta.get('mechanism')!r}, not {mechanism!r}")
+    if feature_spec is not None and meta.get("feature_spec") != feature_spec:
+        raise CheckpointError(f"{directory} was trained with feature spec "
+                              f"{meta.get('feature_spec')!r}; expected {feature_spec!r}")
+    wpath = directory / WEIGHTS
+    if not wpath.is_file():
+        raise CheckpointError(f"{directory}: {WEIGHTS} is missing")
+    blob = wpath.read_bytes()
+    if hashlib.sha256(blob).hexdigest() != meta.get("weights_sha256"):
+        raise CheckpointError(f"{wpath} is corrupted: its SHA-256 does not match meta.json")
+    models = {}
+    try:
+        raw = serialization.msgpack_restore(blob)
+        for slot, m in meta["models"].items():
+            cfg = mdn.MDNConfig(m["context_dim"], m["param_dim"], m["components"],
+                                tuple(m["hidden"]))
+            s = raw[slot]
+            models[slot] = Fitted(cfg, s["params"],
+                                  Standardizer(np.asarray(s["context_norm"]["mean"]),
+                                               np.asarray(s["context_norm"]["std"])),
+                                  Standardizer(np.asarray(s["param_norm"]["mean"]),
+                                               np.asarray(s["param_norm"]["std"])),
+                                  m.get("metrics", {}))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{directory}: weights do not match meta.json ({exc})") from exc
+    return models, meta

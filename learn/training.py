@@ -1,0 +1,143 @@
+"""Maximum-likelihood training of a conditional density model with optax.
+
+``fit`` standardises the data, holds out a validation split, trains with Adam in minibatches and
+stops early when the validation negative log-likelihood has not improved for ``patience``
+epochs, returning the best parameters. Everything is deterministic from the seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from learn import mdn
+from mjx_tamp.errors import ConfigError
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    epochs: int = 200
+    batch_size: int = 256
+    learning_rate: float = 2e-3
+    weight_decay: float = 1e-5
+    val_fraction: float = 0.15
+    patience: int = 20
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.epochs < 1 or self.batch_size < 1 or self.patience < 1:
+            raise ConfigError("epochs, batch_size and patience must be >= 1")
+        if not 0 < self.val_fraction < 0.5:
+            raise ConfigError(f"val_fraction must be in (0, 0.5), got {self.val_fraction}")
+        if not 0 < self.learning_rate < 1:
+            raise ConfigError(f"learning_rate must be in (0, 1), got {self.learning_rate}")
+
+
+class Standardizer(NamedTuple):
+    mean: np.ndarray
+    std: np.ndarray
+
+    @staticmethod
+    def fit(x: np.ndarray) -> Standardizer:
+        x = np.asarray(x, np.float32)
+        if len(x) == 0 or x.shape[-1] == 0:
+            return Standardizer(np.zeros(x.shape[-1], np.float32), np.ones(x.shape[-1],
+                                                                          np.float32))
+        return Standardizer(x.mean(0), np.maximum(x.std(0), 1e-4).astype(np.float32))
+
+    def forward(self, x):
+        return (x - self.mean) / self.std
+
+    def inverse(self, z):
+        return z * self.std + self.mean
+
+
+class Fitted(NamedTuple):
+    """A trained model: network parameters, the data standardisers and the training metrics."""
+
+    config: mdn.MDNConfig
+    params: Any
+    context_norm: Standardizer
+    param_norm: Standardizer
+    metrics: dict
+
+
+def fit(context: np.ndarray, params: np.ndarray, model_config: mdn.MDNConfig,
+        config: TrainConfig = TrainConfig(), log=None) -> Fitted:
+    """Fits p(params | context) on successes: ``context`` (N, C), ``params`` (N, P)."""
+    context = np.asarray(context, np.float32).reshape(len(params), -1)
+    params = np.asarray(params, np.float32)
+    if len(params) < 10:
+        raise ConfigError(f"need at least 10 successful samples to train, got {len(params)}")
+    if context.shape[1] != model_config.context_dim or params.shape[1] != model_config.param_dim:
+        raise ConfigError(f"data has context {context.shape[1]} and params {params.shape[1]} "
+                          f"dims, the model expects {model_config.context_dim} and "
+                          f"{model_config.param_dim}")
+    rng = np.random.default_rng(config.seed)
+    order = rng.permutation(len(params))
+    n_val = max(1, int(round(config.val_fraction * len(params))))
+    val, tr = order[:n_val], order[n_val:]
+    cn, pn = Standardizer.fit(context[tr]), Standardizer.fit(params[tr])
+    cz, pz = cn.forward(context), pn.forward(params)
+    net = mdn.MDN(model_config)
+    key = jax.random.PRNGKey(config.seed)
+    weights = net.init(key, jnp.zeros((1, model_config.context_dim)))
+    opt = optax.adamw(config.learning_rate, weight_decay=config.weight_decay)
+    opt_state = opt.init(weights)
+
+    def nll(w, c, p):
+        return -jnp.mean(mdn.log_prob(net.apply(w, c), p))
+
+    @jax.jit
+    def step(w, s, c, p):
+        loss, grads = jax.value_and_grad(nll)(w, c, p)
+        updates, s = opt.update(grads, s, w)
+        return optax.apply_updates(w, updates), s, loss
+
+    val_nll = jax.jit(nll)
+    bs = min(config.batch_size, len(tr))
+    best, best_w, since, history = np.inf, weights, 0, []
+    for epoch in range(config.epochs):
+        perm = rng.permutation(tr)
+        losses = []
+        for i in range(0, len(perm) - bs + 1, bs):  # fixed batch shape: one compile
+            idx = perm[i:i + bs]
+            weights, opt_state, loss = step(weights, opt_state, cz[idx], pz[idx])
+            losses.append(float(loss))
+        v = float(val_nll(weights, cz[val], pz[val]))
+        history.append((float(np.mean(losses)), v))
+        if log is not None:
+            log(epoch, history[-1])
+        if v < best - 1e-4:
+            best, best_w, since = v, weights, 0
+        else:
+            since += 1
+            if since >= config.patience:
+                break
+    metrics = {"epochs": len(history), "best_val_nll": best, "train_nll": history[-1][0],
+               "n_train": int(len(tr)), "n_val": int(n_val),
+               "history": [[round(a, 4), round(b, 4)] for a, b in history]}
+    return Fitted(model_config, best_w, cn, pn, metrics)
+
+
+def sample(fitted: Fitted, key: jax.Array, context: np.ndarray, temperature: float = 1.0
+           ) -> jax.Array:
+    """Draws one parameter vector (B, P) per context row (B, C), in the data's units."""
+    net = mdn.MDN(fitted.config)
+    cz = fitted.context_norm.forward(jnp.asarray(context, jnp.float32))
+    z = mdn.sample(key, net.apply(fitted.params, cz), temperature)
+    return fitted.param_norm.inverse(z)
+
+
+def log_likelihood(fitted: Fitted, context: np.ndarray, params: np.ndarray) -> jax.Array:
+    """log p(params | context) (B,) in standardised units (comparable across models of one
+    dataset, not across datasets)."""
+    net = mdn.MDN(fitted.config)
+    cz = fitted.context_norm.forward(jnp.asarray(context, jnp.float32))
+    pz = fitted.param_norm.forward(jnp.asarray(params, jnp.float32))
+    return mdn.log_prob(net.apply(fitted.params, cz), pz)

@@ -1,0 +1,88 @@
+"""The learned density model learns; checkpoints round-trip exactly and refuse bad files."""
+
+import json
+
+import jax
+import numpy as np
+import pytest
+
+from learn import checkpoint, mdn
+from learn.training import TrainConfig, fit, log_likelihood, sample
+from mjx_tamp.errors import CheckpointError, ConfigError
+
+SPEC = {"name": "synthetic", "version": 1, "context": ["x"]}
+
+
+def synthetic(n, seed=0):
+    """Successes of a toy slot: given context c in [-1, 1], good parameters lie in two modes at
+    (c, +0.5) and (c, -0.5) with 0.05 spread; everything else fails."""
+    rng = np.random.default_rng(seed)
+    c = rng.uniform(-1, 1, (n, 1))
+    mode = rng.choice([-0.5, 0.5], n)
+    p = np.stack([c[:, 0], mode], -1) + rng.normal(0, 0.05, (n, 2))
+    return c.astype(np.float32), p.astype(np.float32)
+
+
+def is_success(c, p):
+    return (np.abs(p[:, 0] - c[:, 0]) < 0.15) & (np.abs(np.abs(p[:, 1]) - 0.5) < 0.15)
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    c, p = synthetic(2000)
+    return fit(c, p, mdn.MDNConfig(1, 2, components=4, hidden=(64, 64)),
+               TrainConfig(epochs=60, batch_size=256, patience=10, seed=0))
+
+
+def test_learned_sampler_puts_its_mass_where_successes_are(fitted):
+    c = np.random.default_rng(1).uniform(-1, 1, (2000, 1)).astype(np.float32)
+    p = np.asarray(sample(fitted, jax.random.PRNGKey(0), c))
+    rate = is_success(c, p).mean()
+    # a uniform sampler over the box [-1, 1]^2 succeeds ~2.2% of the time
+    uniform = is_success(c, np.random.default_rng(2).uniform(-1, 1, (2000, 2))).mean()
+    assert rate > 0.8 and uniform < 0.05
+    # and it covers both modes, not one
+    good = is_success(c, p)
+    assert 0.3 < (p[good, 1] > 0).mean() < 0.7
+
+
+def test_checkpoint_round_trip_is_exact(fitted, tmp_path):
+    checkpoint.save(tmp_path / "ck", {"grasp": fitted}, "hook", SPEC)
+    models, meta = checkpoint.load(tmp_path / "ck", "hook", SPEC)
+    back = models["grasp"]
+    for a, b in zip(jax.tree_util.tree_leaves(fitted.params),
+                    jax.tree_util.tree_leaves(back.params), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    c, p = synthetic(50, seed=3)
+    np.testing.assert_array_equal(log_likelihood(fitted, c, p), log_likelihood(back, c, p))
+    assert meta["versions"]["jax"] == jax.__version__
+
+
+def test_bad_checkpoints_are_refused(fitted, tmp_path):
+    ck = checkpoint.save(tmp_path / "ck", {"grasp": fitted}, "hook", SPEC)
+    with pytest.raises(CheckpointError, match="mechanism 'hook', not 'lever'"):
+        checkpoint.load(ck, "lever")
+    with pytest.raises(CheckpointError, match="feature spec"):
+        checkpoint.load(ck, "hook", {**SPEC, "version": 2})
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        checkpoint.load(tmp_path / "missing")
+    blob = bytearray((ck / "weights.msgpack").read_bytes())
+    blob[len(blob) // 2] ^= 0xFF
+    (ck / "weights.msgpack").write_bytes(bytes(blob))
+    with pytest.raises(CheckpointError, match="corrupted"):
+        checkpoint.load(ck)
+    (ck / "meta.json").write_text("{not json")
+    with pytest.raises(CheckpointError, match="corrupted"):
+        checkpoint.load(ck)
+    (ck / "meta.json").write_text(json.dumps({"format_version": 99}))
+    with pytest.raises(CheckpointError, match="format version 99"):
+        checkpoint.load(ck)
+
+
+def test_training_refuses_bad_data():
+    with pytest.raises(ConfigError, match="at least 10"):
+        fit(np.zeros((3, 1)), np.zeros((3, 2)), mdn.MDNConfig(1, 2))
+    with pytest.raises(ConfigError, match="expects"):
+        fit(np.zeros((30, 2)), np.zeros((30, 2)), mdn.MDNConfig(1, 2))
+    with pytest.raises(ConfigError, match="components"):
+        mdn.MDNConfig(1, 2, components=0)
