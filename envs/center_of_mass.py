@@ -9,7 +9,10 @@ from mjx_tamp.symbolic import hand_empty, on
 from envs.base import EnvConfig, Layout, MechanismEnv, Slot
 
 BLOCK_XY = (0.55, 0.2)
-BLOCK_HALF = (0.02, 0.02, 0.04)  # a 4 cm x 4 cm top, 8 cm tall
+# A 4 cm x 4 cm top, 15 cm tall: taller than any object's overhang (<= 16 cm) reaches steeper
+# than 60 degrees, so an object released off-centre cannot lean between the block and the table
+# (where the abstraction would still read "on block") but falls off.
+BLOCK_HALF = (0.02, 0.02, 0.075)
 STAND_XY = (0.45, -0.22)
 STAND_HALF = (0.025, 0.025, 0.05)  # the object starts on this stand, overhanging it all round
 

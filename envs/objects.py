@@ -47,8 +47,8 @@ def caliper() -> Shape:
     """A vernier caliper lying flat: a 23 cm beam with two jaws at one end (they hook)."""
     return Shape("caliper", (
         box((0.115, 0.008, 0.003)),
-        box((0.008, 0.022, 0.003), pos=(0.105, 0.03, 0.0)),
-        box((0.008, 0.02, 0.003), pos=(0.07, 0.028, 0.0)),
+        box((0.008, 0.024, 0.003), pos=(0.105, 0.028, 0.0)),
+        box((0.008, 0.022, 0.003), pos=(0.07, 0.026, 0.0)),
     ), mass=0.15, friction=0.5, rgba=STEEL)
 
 
@@ -62,15 +62,15 @@ def l_stick() -> Shape:
     """A wooden L-shaped stick: a 32 cm handle with a 12 cm hook at its end."""
     return Shape("l_stick", (
         box((0.16, 0.012, 0.012)),
-        box((0.012, 0.06, 0.012), pos=(0.148, 0.072, 0.0)),
+        box((0.012, 0.063, 0.012), pos=(0.148, 0.069, 0.0)),
     ), mass=0.12, friction=0.6, rgba=WOOD)
 
 
 def ladle() -> Shape:
-    """A soup ladle lying on its side: a 26 cm handle and a 9 cm bowl."""
+    """A soup ladle lying on its back: a 26 cm handle and a 9 cm bowl, open side up."""
     return Shape("ladle", (
         box((0.13, 0.008, 0.006)),
-        convex(frustum_vertices(0.045, 0.03, 0.035, 12), pos=(0.165, 0.0, -0.006)),
+        convex(frustum_vertices(0.045, 0.03, 0.035, 12), pos=(0.155, 0.0, -0.006)),
     ), mass=0.15, friction=0.5, rgba=STEEL)
 
 
@@ -98,14 +98,16 @@ def dipper() -> Shape:
     """A water dipper: a handle and a deep cup."""
     return Shape("dipper", (
         box((0.08, 0.009, 0.008)),
-        convex(frustum_vertices(0.04, 0.032, 0.055, 12), pos=(0.115, 0.0, -0.008)),
+        convex(frustum_vertices(0.04, 0.032, 0.055, 12), pos=(0.108, 0.0, -0.008)),
     ), mass=0.25, friction=0.6, rgba=(0.55, 0.4, 0.25, 1.0))
 
 
 def walnut() -> Shape:
-    """A walnut, 4 cm long: an ellipsoidal hull that rests without rolling away."""
-    return Shape("walnut", (convex(_ellipsoid_vertices(0.02, 0.017, 0.015)),), mass=0.02,
-                 friction=0.8, rgba=(0.55, 0.38, 0.2, 1.0))
+    """A walnut, 4 cm long: an ellipsoidal hull flattened on its underside (a walnut lies on the
+    flank of its seam), so it rests without rolling away, even on the tipped lever board."""
+    v = _ellipsoid_vertices(0.02, 0.017, 0.015)
+    v[:, 2] = np.maximum(v[:, 2], -0.6 * 0.015)
+    return Shape("walnut", (convex(v),), mass=0.02, friction=0.8, rgba=(0.55, 0.38, 0.2, 1.0))
 
 
 def wooden_stick() -> Shape:
@@ -115,7 +117,7 @@ def wooden_stick() -> Shape:
 def spatula() -> Shape:
     return Shape("spatula", (
         box((0.1, 0.008, 0.005)),
-        box((0.04, 0.03, 0.002), pos=(0.14, 0.0, -0.003)),
+        box((0.04, 0.03, 0.002), pos=(0.135, 0.0, -0.003)),
     ), mass=0.1, friction=0.5, rgba=(0.25, 0.25, 0.25, 1.0))
 
 
@@ -124,9 +126,13 @@ def cube(half: float = 0.025, mass: float = 0.1, name: str = "cube") -> Shape:
     return Shape(name, (box((half, half, half)),), mass=mass, friction=0.6, rgba=PLASTIC)
 
 
+BOARD_HALF = (0.13, 0.06, 0.004)
+
+
 def lever_plate() -> Shape:
-    """A thin 26 cm x 12 cm board: too thin to grasp while it lies flat."""
-    return Shape("board", (box((0.13, 0.06, 0.004)),), mass=0.06, friction=0.7,
+    """A thin 26 cm x 12 cm x 8 mm balsa board (40 g): too thin to grasp while it lies flat, and
+    light enough for a walnut to tip it on the lever's fulcrum."""
+    return Shape("board", (box(BOARD_HALF),), mass=0.04, friction=0.7,
                  rgba=(0.85, 0.75, 0.55, 1.0))
 
 
@@ -156,9 +162,14 @@ def make_object(name: str) -> Shape:
     return LIBRARY[name]()
 
 
+SLIPPERY = 0.1
+"""Friction of PTFE-like faces (the slope_blocker cube and plank)."""
+
+
 def slider() -> Shape:
-    """A 5 cm cube with slippery faces: released on the slope it slides down."""
-    return Shape("slider", (box((0.025, 0.025, 0.025)),), mass=0.15, friction=0.25,
+    """A 5 cm plastic cube of 100 g with slippery (PTFE-like) faces: released on the slope it
+    slides down."""
+    return Shape("slider", (box((0.025, 0.025, 0.025)),), mass=0.1, friction=SLIPPERY,
                  rgba=(0.85, 0.65, 0.15, 1.0))
 
 

@@ -11,12 +11,15 @@ from mjx_tamp.symbolic import holding
 from envs.base import EnvConfig, Layout, MechanismEnv, Slot
 
 TUNNEL_XY = (0.55, 0.12)
-INNER = (0.035, 0.12, 0.0275)  # half extents of the opening: x (width), y (length), z (height)
+# Half extents of the opening: x (width), y (length), z (height). The 5 cm cube leaves 1 cm beside
+# it and 5 mm above it, less than a finger's 1.8 cm x 2.2 cm section, so no grasp fits; 16 cm long,
+# so that every tool (25-30 cm) reaches through it to push the cube out of the far mouth.
+INNER = (0.035, 0.08, 0.0275)
 WALL = 0.01
 
 
 def tunnel() -> Shape:
-    """Two walls and a roof, open along y: 7 cm wide, 5.5 cm high, 24 cm long inside."""
+    """Two walls and a roof, open along y: 7 cm wide, 5.5 cm high, 16 cm long inside."""
     w, ln, h = INNER
     return Shape("tunnel", (
         box((WALL / 2, ln, h), pos=(-(w + WALL / 2), 0.0, h)),
@@ -34,9 +37,10 @@ class PokeEnv(MechanismEnv):
     def layout(self, variant: str, config: EnvConfig) -> Layout:
         slots = (
             Slot(variant, variant, xy=(0.42, -0.25)),
-            # Inside the tunnel the cube can only move as far as the walls allow.
-            Slot("target", "cube", xy=TUNNEL_XY, jitter_xy=(0.006, 0.02),
-                 jitter_yaw=float(np.deg2rad(15.0))),
+            # Inside the tunnel the cube can only move as far as the walls allow: turned by 10
+            # degrees and shifted by 5 mm its corners stay 1 mm clear of them.
+            Slot("target", "cube", xy=TUNNEL_XY, jitter_xy=(0.005, 0.02),
+                 jitter_yaw=float(np.deg2rad(10.0))),
         )
         fixtures = (Placed("tunnel", tunnel(), (TUNNEL_XY[0], TUNNEL_XY[1], 0.0)),)
         return Layout(slots, fixtures, frozenset({holding("target")}),

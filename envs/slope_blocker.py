@@ -1,7 +1,18 @@
 """slope_blocker: an object released on a slope slides off; first place a blocker across the
-slope, then place the object against it."""
+slope, then place the object against it.
+
+The numbers are chosen so that both halves of the fact hold with margin in MuJoCo's soft-contact
+model: the slippery cube (friction 0.1, 100 g) slides on the 12 degree plank (tan 12 = 0.21 > 0.1),
+while every blocker (friction 0.5-0.6, 60-120 g) holds itself and the cube: the pyramidal friction
+cone only guarantees mu / sqrt(2) in the worst tangent direction, so a blocker needs
+m_b (0.42 cos a - sin a) > m_c (sin a - 0.1 cos a), which holds 2x for the 60 g wooden stick.
+The stacked contact (cube on blocker on slope) needs more solver iterations than the project's
+default of 4 to converge: with 4 the cube is launched off the blocker; 8 are used here.
+"""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -10,29 +21,33 @@ from mjx_tamp.sim import Placed
 from mjx_tamp.symbolic import hand_empty, on
 
 from envs.base import EnvConfig, Layout, MechanismEnv, Slot
+from envs.objects import SLIPPERY
 
-SLOPE_DEG = 22.0  # steeper than the object's friction allows (tan 22 deg = 0.40 > 0.25)
+SLOPE_DEG = 12.0  # steeper than the object's friction allows (tan 12 deg = 0.21 > 0.1)
 SLOPE_HALF = (0.13, 0.15, 0.01)
 SLOPE_XY = (0.55, 0.2)
-OBJECT_FRICTION = 0.25
-
-
-def slope() -> Shape:
-    """A plank rising toward +x (away from the robot), its low edge on the table."""
-    a = np.deg2rad(SLOPE_DEG)
-    hx, hy, hz = SLOPE_HALF
-    rise = hx * np.sin(a)
-    post_h = 2 * rise
-    return Shape("slope", (
-        box(SLOPE_HALF, euler=(0.0, -a, 0.0)),
-        box((0.01, hy * 0.8, post_h / 2 - 0.01), pos=(hx * np.cos(a) - 0.02, 0.0,
-                                                     -post_h / 2 + rise - 0.012)),
-    ), mass=2.0, friction=OBJECT_FRICTION, rgba=(0.5, 0.55, 0.65, 1.0))
+OBJECT_FRICTION = SLIPPERY  # the plank's surface: MuJoCo takes the larger of two frictions
+SOLVER_ITERATIONS = 8
 
 
 def slope_centre_z() -> float:
+    """Height of the plank's centre when its low bottom edge rests on the table."""
     a = np.deg2rad(SLOPE_DEG)
-    return SLOPE_HALF[0] * np.sin(a) + SLOPE_HALF[2] * np.cos(a)
+    return float(SLOPE_HALF[0] * np.sin(a) + SLOPE_HALF[2] * np.cos(a))
+
+
+def slope() -> Shape:
+    """A plank rising toward +x (away from the robot), its low edge on the table, propped up by
+    a post under its high end."""
+    a = np.deg2rad(SLOPE_DEG)
+    hx, hy, hz = SLOPE_HALF
+    zc = slope_centre_z()
+    x_post = hx * np.cos(a) - 0.02
+    top = zc - hz / np.cos(a) + x_post * np.tan(a)  # the plank's underside above the post
+    return Shape("slope", (
+        box(SLOPE_HALF, euler=(0.0, -a, 0.0)),
+        box((0.01, hy * 0.8, top / 2), pos=(x_post, 0.0, top / 2 - zc)),
+    ), mass=2.0, friction=OBJECT_FRICTION, rgba=(0.5, 0.55, 0.65, 1.0))
 
 
 class SlopeBlockerEnv(MechanismEnv):
@@ -40,6 +55,13 @@ class SlopeBlockerEnv(MechanismEnv):
     variants = ("wooden_stick", "l_stick", "spoon")
     variant_role = "blocker"
     description = "place a blocker on the slope, then place the object against it"
+
+    @classmethod
+    def default_config(cls) -> EnvConfig:
+        base = EnvConfig()
+        return dataclasses.replace(base, options=dataclasses.replace(
+            base.options, iterations=SOLVER_ITERATIONS,
+            ls_iterations=max(SOLVER_ITERATIONS, base.options.ls_iterations)))
 
     def layout(self, variant: str, config: EnvConfig) -> Layout:
         slots = (

@@ -16,8 +16,9 @@ from mjx_tamp.symbolic.atoms import Atom, hand_empty, holding, in_contact, on
 
 CONTACT_DIST = 2e-3
 """A geom pair counts as touching when its signed distance is below this (m)."""
-SUPPORT_NORMAL_Z = 0.5
-"""on(a, b) needs the contact normal from b to a within 60 degrees of +z (slopes included)."""
+SUPPORT_NORMAL_Z = 0.87
+"""on(a, b) needs the contact normal from b to a within 30 degrees of +z: real supports here
+are at most ~13 degrees (the slope), while an object leaning on an edge meets it far steeper."""
 
 
 def atoms_from_contacts(scene: Scene, geom: np.ndarray, normal: np.ndarray, dist: np.ndarray,
