@@ -23,3 +23,27 @@ __all__ = [
     "forward_kinematics_np",
     "panda_xml",
 ]
+
+# isort: split
+# Batched IK, collision checking and BiRRT (issue 4).
+from mjx_tamp.robot.birrt import BiRRTConfig, MotionPlan, PlanStatus, plan_birrt, resample, shortcut
+from mjx_tamp.robot.collision import CollisionChecker, collision_scene, make_checker
+from mjx_tamp.robot.ik import IKConfig, IKResult, fk, fk_pose, jacobian, solve_ik
+
+__all__ += [
+    "BiRRTConfig",
+    "CollisionChecker",
+    "IKConfig",
+    "IKResult",
+    "MotionPlan",
+    "PlanStatus",
+    "plan_birrt",
+    "collision_scene",
+    "fk",
+    "fk_pose",
+    "jacobian",
+    "make_checker",
+    "resample",
+    "shortcut",
+    "solve_ik",
+]

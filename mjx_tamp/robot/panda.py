@@ -44,6 +44,9 @@ FINGER_TRAVEL = 0.04  # per finger: the gripper opens to 2 * 0.04 = 8 cm
 FINGER_HALF = (0.009, 0.011, 0.025)  # finger box half extents: x, y (closing), z (length);
 # the tips end 5 mm past the TCP, so a grasp centred 5 mm or more above a surface clears it
 MAX_OPENING = 2 * FINGER_TRAVEL
+HAND_HALF = (0.03, 0.1, 0.029)  # the hand's collision box half extents, hand frame
+HAND_Z = 0.029  # its centre's offset along the hand's z axis
+SQUEEZE = 0.03  # how far past the closed stop a closing finger aims (m): ~30 N of grip
 N_ARM = 7
 LINK_RADIUS = 0.055
 
@@ -55,10 +58,10 @@ WORLD_BIT, OBJECT_BIT, GRIPPER_BIT, ARM_BIT = 1, 2, 4, 8
 class Gains:
     """Position-servo gains: arm kp (N m/rad) and damping, finger kp (N/m) and force limit (N)."""
 
-    arm_kp: float = 800.0
-    arm_kv: float = 80.0
-    finger_kp: float = 400.0
-    finger_force: float = 25.0
+    arm_kp: float = 2000.0
+    arm_kv: float = 120.0
+    finger_kp: float = 1000.0
+    finger_force: float = 70.0  # the Panda hand: 70 N continuous
 
 
 def _body_frame(a: float, d: float, alpha: float) -> tuple[np.ndarray, np.ndarray]:
@@ -114,7 +117,7 @@ def panda_xml(base_pos=(0.0, 0.0, 0.0), gains: Gains = Gains(), arm_collides: bo
     parts += [
         f'<body name="hand" pos="0 0 {FLANGE_D}" quat="{_fmt(hand_quat)}" gravcomp="1">',
         '<inertial pos="0 0 0.03" mass="0.7" diaginertia="0.003 0.0005 0.003"/>',
-        f'<geom name="hand_col" type="box" size="0.03 0.1 0.029" pos="0 0 0.029" {grip} '
+        f'<geom name="hand_col" type="box" size="{_fmt(HAND_HALF)}" pos="0 0 {HAND_Z}" {grip} '
         'rgba="0.95 0.95 0.97 1"/>',
         f'<site name="tcp" pos="0 0 {TCP_OFFSET}" size="0.005" rgba="1 0 0 0.5"/>',
     ]
@@ -137,10 +140,15 @@ def panda_xml(base_pos=(0.0, 0.0, 0.0), gains: Gains = Gains(), arm_collides: bo
         f'kv="{gains.arm_kv}" ctrlrange="{lo} {hi}"/>'
         for i, (lo, hi) in enumerate(JOINT_LIMITS)
     ]
+    # The finger servo's target is stretched so that command 0 ("closed") aims SQUEEZE past
+    # the closed stop: a closed gripper then presses with ~kp * SQUEEZE whatever the object's
+    # width, like the real hand's force-controlled grasp, while command FINGER_TRAVEL is open.
+    scale = (FINGER_TRAVEL + SQUEEZE) / FINGER_TRAVEL
+    kp, kv = gains.finger_kp, 200.0  # damped: fingers close at ~0.3 m/s, not slam
     act += [
-        f'<position name="act_finger_{side}" joint="finger_{side}" kp="{gains.finger_kp}" '
-        f'kv="10" ctrlrange="0 {FINGER_TRAVEL}" forcerange="-{gains.finger_force} '
-        f'{gains.finger_force}"/>'
+        f'<general name="act_finger_{side}" joint="finger_{side}" ctrlrange="0 {FINGER_TRAVEL}" '
+        f'gainprm="{kp * scale:.12g}" biasprm="{-kp * SQUEEZE:.12g} {-kp:.12g} {-kv:.12g}" '
+        f'biastype="affine" forcerange="-{gains.finger_force} {gains.finger_force}"/>'
         for side in ("left", "right")
     ]
     return "\n".join(parts), "\n".join(act)

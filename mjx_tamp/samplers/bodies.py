@@ -1,0 +1,250 @@
+"""Body geometry for the samplers: shapes, surface clouds, poses per state, oriented boxes.
+
+Every body the samplers reason about (``table``, fixtures, movable objects, ``gripper``) is
+resolved here to a :class:`~mjx_tamp.geometry.Shape` in its own frame and a batch of world
+poses. Collision-style checks use oriented boxes (:class:`Boxes`): box pieces exactly, other
+pieces by the box bounding them in their own frame (conservative). The gripper is three boxes
+in the TCP frame: the hand and the two fingers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_tamp.errors import UnknownNameError
+from mjx_tamp.geometry import GeomKind, Pose, Shape, SurfaceCloud, box, quat_to_matrix
+from mjx_tamp.robot import panda
+from mjx_tamp.sim.scene import GRIPPER, Scene
+
+Array = jax.Array
+
+HAND_HALF, HAND_Z = panda.HAND_HALF, panda.HAND_Z
+CLOUD_POINTS = 2048
+"""Surface samples per body used by the samplers."""
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Boxes:
+    """Oriented boxes: ``center`` (..., 3), ``rot`` (..., 3, 3) (columns: box axes), ``half``
+    (..., 3) half extents."""
+
+    center: Array
+    rot: Array
+    half: Array
+
+    def transform(self, pose: Pose) -> Boxes:
+        """The boxes moved by ``pose`` (broadcast against the boxes' leading axes)."""
+        r = quat_to_matrix(pose.quat)
+        center, rot = pose.apply(self.center), r @ self.rot
+        return Boxes(center, rot, jnp.broadcast_to(self.half, center.shape))
+
+
+def part_boxes(shape: Shape) -> Boxes:
+    """One box per piece of ``shape`` (P,), object frame."""
+    centers, rots, halves = [], [], []
+    for part in shape.parts:
+        mat = part.transform()
+        if part.kind is GeomKind.BOX:
+            lo, hi = -np.asarray(part.size), np.asarray(part.size)
+        elif part.kind is GeomKind.SPHERE:
+            lo, hi = -np.full(3, part.size[0]), np.full(3, part.size[0])
+        elif part.kind is GeomKind.CAPSULE:
+            r, h = part.size
+            hi = np.array([r, r, h + r])
+            lo = -hi
+        else:
+            lo, hi = part.vertices.min(0), part.vertices.max(0)
+        centers.append(mat[:3, :3] @ ((lo + hi) / 2) + mat[:3, 3])
+        rots.append(mat[:3, :3])
+        halves.append((hi - lo) / 2)
+    return Boxes(jnp.asarray(np.array(centers), jnp.float32),
+                 jnp.asarray(np.array(rots), jnp.float32),
+                 jnp.asarray(np.array(halves), jnp.float32))
+
+
+def gripper_boxes(width: Array | float = 0.0, open_to: float = panda.FINGER_TRAVEL) -> Boxes:
+    """The hand and the two fingers (..., 3) in the TCP frame.
+
+    Each finger box spans the volume the finger sweeps from closed on an object of ``width``
+    (...,) (inner faces at +-width/2 along y) out to ``open_to`` per finger.
+    """
+    w = jnp.asarray(width, jnp.float32)
+    fx, fy, fz = panda.FINGER_HALF
+    inner = w / 2
+    outer = open_to + 2 * fy
+    mid, half_y = (inner + outer) / 2, (outer - inner) / 2
+    zc = panda.FINGER_BASE + fz - panda.TCP_OFFSET
+    hz = HAND_Z - panda.TCP_OFFSET
+    shape = w.shape
+    full = lambda v: jnp.broadcast_to(jnp.asarray(v, jnp.float32), shape + (3,))  # noqa: E731
+    center = jnp.stack([full([0.0, 0.0, hz]),
+                        jnp.stack([0 * w, mid, 0 * w + zc], -1),
+                        jnp.stack([0 * w, -mid, 0 * w + zc], -1)], -2)
+    half = jnp.stack([full(HAND_HALF), jnp.stack([0 * w + fx, half_y, 0 * w + fz], -1),
+                      jnp.stack([0 * w + fx, half_y, 0 * w + fz], -1)], -2)
+    rot = jnp.broadcast_to(jnp.eye(3, dtype=jnp.float32), shape + (3, 3, 3))
+    return Boxes(center, rot, half)
+
+
+@functools.lru_cache(maxsize=8)
+def gripper_shape() -> Shape:
+    """The hand with its fingers closed, TCP frame: what pushes when the gripper is the tool."""
+    fx, fy, fz = panda.FINGER_HALF
+    zc = panda.FINGER_BASE + fz - panda.TCP_OFFSET
+    return Shape(GRIPPER, (
+        box(HAND_HALF, pos=(0.0, 0.0, HAND_Z - panda.TCP_OFFSET)),
+        box((fx, fy, fz), pos=(0.0, fy, zc)),
+        box((fx, fy, fz), pos=(0.0, -fy, zc)),
+    ), mass=1.0)
+
+
+@functools.lru_cache(maxsize=16)
+def _table_shape(table) -> Shape:
+    half = ((table.x[1] - table.x[0]) / 2, (table.y[1] - table.y[0]) / 2, table.thickness / 2)
+    centre = ((table.x[1] + table.x[0]) / 2, (table.y[1] + table.y[0]) / 2,
+              -table.thickness / 2)
+    return Shape("table", (box(half, pos=centre),), mass=1.0, friction=table.friction)
+
+
+def body_shape(scene: Scene, name: str) -> Shape:
+    """The shape of any body the abstraction names (table, fixture, object or gripper)."""
+    if name == "table":
+        return _table_shape(scene.spec.table)
+    if name == GRIPPER:
+        return gripper_shape()
+    return scene.shape(name)
+
+
+def check_body(scene: Scene, name: str) -> str:
+    if name not in scene.body_names:
+        raise UnknownNameError("body", name, scene.body_names)
+    return name
+
+
+def shape_cloud(shape: Shape, n: int = CLOUD_POINTS, seed: int = 0) -> SurfaceCloud:
+    """Exactly ``n`` surface samples of ``shape`` (object frame), so that clouds of different
+    shapes share compiled code."""
+    cloud = shape.surface_cloud(n, seed=seed)
+    m = cloud.size
+    sel = np.random.default_rng(seed).choice(m, n, replace=m < n) if m != n else np.arange(n)
+    return SurfaceCloud(cloud.points[sel], cloud.normals[sel])
+
+
+@functools.lru_cache(maxsize=64)
+def body_cloud(scene: Scene, name: str, n: int = CLOUD_POINTS) -> SurfaceCloud:
+    """A fixed surface cloud (n, 3) of body ``name`` in its own frame (computed once per scene)."""
+    return shape_cloud(body_shape(scene, check_body(scene, name)), n)
+
+
+def body_poses(scene: Scene, name: str, qpos: np.ndarray) -> Pose:
+    """World poses (B,) of body ``name`` for states ``qpos`` (B, nq); the gripper's is the
+    TCP's."""
+    check_body(scene, name)
+    qpos = np.asarray(qpos, np.float32)
+    b = qpos.shape[0]
+    if name in scene.object_names:
+        pos, quat = scene.object_pose(qpos, name)
+        return Pose(jnp.asarray(pos), jnp.asarray(quat))
+    if name == GRIPPER:
+        from mjx_tamp.robot.ik import fk_pose
+
+        return fk_pose(jnp.asarray(qpos[:, scene.arm_qpos_adr]), scene.spec.robot_base)
+    if name == "table":
+        return Pose.identity((b,))
+    fix = next(p for p in scene.spec.fixtures if p.name == name)
+    return Pose(jnp.broadcast_to(jnp.asarray(fix.pos, jnp.float32), (b, 3)),
+                jnp.broadcast_to(jnp.asarray(fix.quat, jnp.float32), (b, 4)))
+
+
+def obstacle_boxes(scene: Scene, qpos: np.ndarray, exclude: tuple[str, ...] = ()) -> Boxes:
+    """World boxes (B, K) of the table, the fixtures and the movable objects not in
+    ``exclude`` (the arm and gripper are never included)."""
+    names = [n for n in scene.body_names if n != GRIPPER and n not in exclude]
+    parts = []
+    for name in names:
+        local = part_boxes(body_shape(scene, name))
+        pose = body_poses(scene, name, qpos)
+        parts.append(local.transform(Pose(pose.pos[:, None], pose.quat[:, None])))
+    return Boxes(*(jnp.concatenate(x, axis=1) for x in zip(
+        *((p.center, p.rot, p.half) for p in parts), strict=True)))
+
+
+def box_separation(a: Boxes, b: Boxes) -> Array:
+    """Separating-axis lower bound (...) on the distance between boxes ``a`` and ``b``
+    (broadcast); negative when they overlap (then minus the smallest overlap depth)."""
+    ra, rb = a.rot, b.rot
+    ea, eb = jnp.swapaxes(ra, -1, -2), jnp.swapaxes(rb, -1, -2)  # (..., 3 axes, 3)
+    ea, eb = jnp.broadcast_arrays(ea, eb)
+    cross = jnp.cross(ea[..., :, None, :], eb[..., None, :, :]).reshape(ea.shape[:-2] + (9, 3))
+    norm = jnp.linalg.norm(cross, axis=-1, keepdims=True)
+    cross_ok = norm[..., 0] > 1e-6
+    axes = jnp.concatenate([ea, eb, cross / jnp.maximum(norm, 1e-6)], -2)  # (..., 15, 3)
+    t = b.center - a.center
+    proj = jnp.abs(jnp.einsum("...kj,...j->...k", axes, t))
+    rad_a = jnp.einsum("...ki,...i->...k", jnp.abs(jnp.einsum("...kj,...ij->...ki", axes, ea)),
+                       a.half)
+    rad_b = jnp.einsum("...ki,...i->...k", jnp.abs(jnp.einsum("...kj,...ij->...ki", axes, eb)),
+                       b.half)
+    sep = proj - rad_a - rad_b
+    valid = jnp.concatenate([jnp.ones(cross_ok.shape[:-1] + (6,), bool), cross_ok], -1)
+    return jnp.max(jnp.where(valid, sep, -jnp.inf), -1)
+
+
+def depth_in_boxes(points: Array, boxes: Boxes) -> Array:
+    """How deep (...) each point lies inside each box (points (..., 3) broadcast against the
+    boxes): positive inside (distance to the nearest face), negative outside."""
+    local = jnp.einsum("...ji,...j->...i", boxes.rot, points - boxes.center)
+    return jnp.min(boxes.half - jnp.abs(local), -1)
+
+
+def orthonormal_basis(n: Array) -> tuple[Array, Array]:
+    """Two unit vectors (..., 3) completing unit ``n`` (..., 3) to a right-handed frame."""
+    helper = jnp.where(jnp.abs(n[..., :1]) < 0.9, jnp.array([1.0, 0.0, 0.0]),
+                       jnp.array([0.0, 1.0, 0.0]))
+    u = jnp.cross(n, helper)
+    u = u / jnp.linalg.norm(u, axis=-1, keepdims=True)
+    return u, jnp.cross(n, u)
+
+
+def rotation_about(axis: Array, angle: Array) -> Array:
+    """Rotation matrices (..., 3, 3) by ``angle`` (...) about unit ``axis`` (..., 3)."""
+    k = axis
+    kx = jnp.stack([
+        jnp.stack([0 * k[..., 0], -k[..., 2], k[..., 1]], -1),
+        jnp.stack([k[..., 2], 0 * k[..., 0], -k[..., 0]], -1),
+        jnp.stack([-k[..., 1], k[..., 0], 0 * k[..., 0]], -1),
+    ], -2)
+    s, c = jnp.sin(angle)[..., None, None], jnp.cos(angle)[..., None, None]
+    return jnp.eye(3) + s * kx + (1 - c) * (kx @ kx)
+
+
+def align_rotation(a: Array, b: Array) -> Array:
+    """The smallest rotations (..., 3, 3) taking unit ``a`` onto unit ``b`` (both (..., 3));
+    for opposite vectors, a half turn about an axis perpendicular to ``a``."""
+    axis = jnp.cross(a, b)
+    s = jnp.linalg.norm(axis, axis=-1)
+    c = jnp.sum(a * b, -1)
+    fallback, _ = orthonormal_basis(a)
+    unit = jnp.where(s[..., None] > 1e-6, axis / jnp.maximum(s, 1e-12)[..., None], fallback)
+    return rotation_about(unit, jnp.arctan2(s, c))
+
+
+def surface_alignment(p1: Array, n1: Array, p2: Array, n2: Array, angle: Array
+                      ) -> tuple[Array, Array]:
+    """The rigid transforms (rot (..., 3, 3), trans (..., 3)) with T p1 = p2 and T n1 = -n2,
+    turned by ``angle`` (...) rad about n2: the solve shared by P and C (unit normals)."""
+    rot = rotation_about(n2, angle) @ align_rotation(n1, -n2)
+    return rot, p2 - jnp.einsum("...ij,...j->...i", rot, p1)
+
+
+def cloud_subset(cloud: SurfaceCloud, n: int, seed: int = 0) -> Array:
+    """``n`` fixed points (n, 3) of ``cloud`` for penetration checks."""
+    pts = np.asarray(cloud.points)
+    sel = np.random.default_rng(seed).choice(len(pts), n, replace=len(pts) < n)
+    return jnp.asarray(pts[sel])
