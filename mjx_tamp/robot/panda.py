@@ -61,7 +61,7 @@ class Gains:
     arm_kp: float = 2000.0
     arm_kv: float = 120.0
     finger_kp: float = 1000.0
-    finger_force: float = 70.0  # the Panda hand: 70 N continuous
+    finger_force: float = 20.0  # per finger; soft contacts squeeze light objects out above this
 
 
 def _body_frame(a: float, d: float, alpha: float) -> tuple[np.ndarray, np.ndarray]:
@@ -126,7 +126,7 @@ def panda_xml(base_pos=(0.0, 0.0, 0.0), gains: Gains = Gains(), arm_collides: bo
             f'<body name="{side}_finger" pos="0 0 0" gravcomp="1">',
             '<inertial pos="0 0 0.08" mass="0.05" diaginertia="1e-5 1e-5 1e-5"/>',
             f'<joint name="finger_{side}" type="slide" axis="0 {sign} 0" '
-            f'range="0 {FINGER_TRAVEL}" damping="5" armature="0.05"/>',
+            f'range="0 {FINGER_TRAVEL}" damping="5" armature="1.0"/>',
             f'<geom name="{side}_finger_col" type="box" size="{fx} {fy} {fz}" '
             f'pos="0 {sign * fy} {fzc}" {grip} friction="1.2 0.02 0.001" condim="4" '
             'rgba="0.25 0.25 0.28 1"/>',
@@ -144,7 +144,7 @@ def panda_xml(base_pos=(0.0, 0.0, 0.0), gains: Gains = Gains(), arm_collides: bo
     # the closed stop: a closed gripper then presses with ~kp * SQUEEZE whatever the object's
     # width, like the real hand's force-controlled grasp, while command FINGER_TRAVEL is open.
     scale = (FINGER_TRAVEL + SQUEEZE) / FINGER_TRAVEL
-    kp, kv = gains.finger_kp, 200.0  # damped: fingers close at ~0.3 m/s, not slam
+    kp, kv = gains.finger_kp, 50.0  # damped: fingers close at ~0.35 m/s, not slam
     act += [
         f'<general name="act_finger_{side}" joint="finger_{side}" ctrlrange="0 {FINGER_TRAVEL}" '
         f'gainprm="{kp * scale:.12g}" biasprm="{-kp * SQUEEZE:.12g} {-kp:.12g} {-kv:.12g}" '

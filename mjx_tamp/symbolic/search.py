@@ -5,7 +5,10 @@ pluggable heuristic. Every distinct path within ``max_length`` that reaches the 
 cheapest first, so the planner can move on to the next skeleton when continuous search fails on
 one. With an admissible heuristic (``h_zero``, ``h_max``) skeletons come shortest first.
 States are not merged: operators such as move-with-contact change no atom, yet the skeletons that
-use them differ in what they do to the continuous state.
+use them differ in what they do to the continuous state. Such an operator only makes sense when
+the next operator acts on what it moved, so a skeleton is pruned unless the operator after a
+no-effect operator names one of its arguments (other than supports), and an operator never
+repeats itself back to back.
 """
 
 from __future__ import annotations
@@ -53,6 +56,17 @@ def h_add(state, goal, ops) -> float:
     return _relaxed_costs(state, goal, ops, lambda xs: sum(xs))
 
 
+def _no_effect(op: GroundOp) -> bool:
+    return not op.add and not op.delete
+
+
+def _movables(op: GroundOp) -> tuple[str, ...]:
+    from mjx_tamp.symbolic.operators import ObjType
+
+    return tuple(a for a, (_, t) in zip(op.args, op.schema.params, strict=True)
+                 if t is not ObjType.SUPPORT)
+
+
 def skeletons(init: frozenset[Atom], goal: frozenset[Atom], ops: Sequence[GroundOp],
               max_length: int = 6, heuristic: Heuristic = h_max,
               max_expansions: int = 200_000) -> Iterator[tuple[GroundOp, ...]]:
@@ -77,8 +91,11 @@ def skeletons(init: frozenset[Atom], goal: frozenset[Atom], ops: Sequence[Ground
         if len(path) >= max_length:
             continue
         expansions += 1
+        prev = path[-1] if path else None
         for op in ops:
-            if not op.applicable(state):
+            if not op.applicable(state) or op == prev:
+                continue
+            if prev is not None and _no_effect(prev) and not set(_movables(prev)) & set(op.args):
                 continue
             nxt = op.apply(state)
             h = heuristic(nxt, goal, ops)
