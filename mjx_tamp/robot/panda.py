@@ -49,6 +49,7 @@ HAND_Z = 0.029  # its centre's offset along the hand's z axis
 SQUEEZE = 0.03  # how far past the closed stop a closing finger aims (m): ~30 N of grip
 N_ARM = 7
 LINK_RADIUS = 0.055
+LINK_MASSES = (2.7, 2.7, 2.5, 2.5, 2.6, 1.5, 0.5)  # kg, links 1-7 (approximate)
 
 # Collision bits: contact happens where (contype_a & conaffinity_b) | (contype_b & conaffinity_a).
 WORLD_BIT, OBJECT_BIT, GRIPPER_BIT, ARM_BIT = 1, 2, 4, 8
@@ -102,7 +103,7 @@ def panda_xml(base_pos=(0.0, 0.0, 0.0), gains: Gains = Gains(), arm_collides: bo
         nxt = body_pos[i + 1]
         parts.append(f'<body name="link{i + 1}" pos="{_fmt(pos)}" quat="{_fmt(quat)}" '
                      f'gravcomp="1">')
-        parts.append(f'<inertial pos="{_fmt(nxt / 2)}" mass="{[2.7, 2.7, 2.5, 2.5, 2.6, 1.5, 0.5][i]}"'
+        parts.append(f'<inertial pos="{_fmt(nxt / 2)}" mass="{LINK_MASSES[i]}"'
                      ' diaginertia="0.02 0.02 0.01"/>')
         parts.append(f'<joint name="joint{i + 1}" axis="0 0 1" range="{lo} {hi}" '
                      'damping="1" armature="0.1"/>')

@@ -31,16 +31,20 @@ GRIPPER = "gripper"
 class SimOptions:
     """Solver settings, chosen for MJX's cost (see README, "Simulation settings").
 
-    MJX under ``vmap`` always runs the full iteration count, so a few Newton iterations with a
-    short line search are far cheaper than the defaults (100, 50) and converge for these scenes.
+    MJX always runs the full iteration count, so a few Newton iterations with a short line
+    search are far cheaper than the defaults (100, 50); 10 / 10 is the fewest measured to keep
+    contact onsets clean (at 4 / 8 a pushed stick spun up to 70 rad/s on first contact, and a
+    cube stacked against the slope's blocker was launched).
     """
 
     timestep: float = 0.005
-    iterations: int = 4
-    ls_iterations: int = 8
+    iterations: int = 10
+    ls_iterations: int = 10
     integrator: str = "implicitfast"
     cone: str = "pyramidal"
-    max_contact_points: int = 4  # MJX: contacts kept per geom pair (box-box and mesh pairs)
+    # MJX keeps at most this many contacts per contact-dimension group of the whole scene (not
+    # per geom pair); any cap dropped resting contacts here (objects sank 6 mm), so none (-1).
+    max_contact_points: int = -1
     impratio: float = 1.0
 
     def __post_init__(self):

@@ -1,0 +1,47 @@
+"""JAX's persistent compilation cache in a per-user directory.
+
+Compiling one MJX rollout costs seconds to tens of seconds on a CPU; the cache keeps the compiled
+executables on disk so the next process reuses them. The directory is ``$MJX_TAMP_JAX_CACHE``
+when set (``off`` disables the cache), else ``$XDG_CACHE_HOME/mjx_tamp/jax`` (``~/.cache/...``).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+ENV_VAR = "MJX_TAMP_JAX_CACHE"
+_log = logging.getLogger(__name__)
+_enabled: Path | None = None
+
+
+def cache_dir() -> Path | None:
+    """The cache directory to use, or None when disabled by ``MJX_TAMP_JAX_CACHE=off``."""
+    v = os.environ.get(ENV_VAR)
+    if v is not None and v.strip().lower() in ("", "0", "off", "none", "false"):
+        return None
+    if v:
+        return Path(v).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "mjx_tamp" / "jax"
+
+
+def enable_compilation_cache() -> Path | None:
+    """Points JAX's persistent compilation cache at :func:`cache_dir` (idempotent); returns it."""
+    global _enabled
+    path = cache_dir()
+    if path is None or _enabled == path:
+        return _enabled if path is not None else None
+    import jax
+
+    path.mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(path))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    _enabled = path
+    _log.debug("JAX persistent compilation cache at %s", path)
+    return path
+
+
+__all__ = ["ENV_VAR", "cache_dir", "enable_compilation_cache"]
