@@ -481,3 +481,33 @@ def test_box_separation_agrees_with_mujoco():
             assert sep[i] > 0, (i, sep[i], dist)
         if dist < -1e-4:
             assert sep[i] < 0, (i, sep[i], dist)
+
+
+@pytest.mark.parametrize("variant", envs.variants("edge"))
+def test_gripper_pushes_thin_edge_objects_with_its_fingertips(variant):
+    """C with the gripper as the tool on the edge env's flat objects (3-16 mm thick): valid
+    contacts are common (>= 1 %; 0-0.7 % when the hand's surface dominated the draws), satisfy
+    the definition, touch the object low with the fingers, and keep the hand above the table."""
+    problem = envs.make("edge", variant, seed=0)
+    states = State(np.repeat(problem.state.qpos[None], B, 0), np.zeros((B, problem.scene.nv)))
+    s = contact.contact_object(jax.random.PRNGKey(0), problem.scene, "gripper", variant,
+                               "table", states, NP)
+    v = np.asarray(s.valid)
+    assert v.mean() >= 0.01, f"{variant}: only {v.mean():.3%} valid"
+    t_pose = bodies.body_poses(problem.scene, variant, np.asarray(states.qpos))
+    n2w = check_alignment(s.params, s.valid, t_pose)
+    assert np.all(np.abs(n2w[:, 2]) <= np.sin(contact.PERP_TOL) + 1e-6)
+    # exact: every corner of the hand and the finger boxes GRIPPER_CLEARANCE above the table
+    corners = np.asarray(bodies.box_corners(bodies.part_boxes(bodies.gripper_shape()))
+                         ).reshape(-1, 3)
+    world = np_apply(rows(s.params.world.pos, v), rows(s.params.world.quat, v),
+                     np.broadcast_to(corners, (int(v.sum()),) + corners.shape))
+    assert world[..., 2].min() >= contact.GRIPPER_CLEARANCE - 1e-5
+    assert world[:, :8, 2].min() > 0.005  # the hand (first box) stays clear
+    # the contact point is on the fingers (below the hand), within the object's thickness
+    p1 = rows(s.params.p1, v)
+    assert np.all(p1[:, 2] >= panda.FINGER_BASE - panda.TCP_OFFSET - 1e-6)
+    contact_z = np_apply(rows(s.params.world.pos, v), rows(s.params.world.quat, v),
+                         p1[:, None])[:, 0, 2]
+    top = problem.scene.shape(variant).bounds[1, 2] - problem.scene.shape(variant).bounds[0, 2]
+    assert contact_z.max() <= top + 1e-3

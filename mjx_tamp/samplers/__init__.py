@@ -1,8 +1,33 @@
 """Generic samplers G, P, C and T, and the Sampler protocol learned samplers also satisfy."""
 
 from mjx_tamp.samplers.base import SampleCounter, Sampler, SamplerKind, Samples
-from mjx_tamp.samplers.bodies import Boxes, box_separation, depth_in_boxes, gripper_boxes
-from mjx_tamp.samplers.contact import PERP_TOL, ContactSampler, contact_object, sample_contacts
+from mjx_tamp.samplers.bodies import (
+    Boxes,
+    box_separation,
+    depth_in_boxes,
+    gripper_boxes,
+    gripper_check_points,
+    gripper_contact_cloud,
+    hull_planes,
+)
+from mjx_tamp.samplers.checks import (
+    closing_width,
+    grasp_clear,
+    hull_depth,
+    per_state,
+    points_clear,
+    support_top,
+    world_planes,
+)
+from mjx_tamp.samplers.contact import (
+    GRIPPER_TILT,
+    PERP_TOL,
+    ContactSampler,
+    contact_object,
+    sample_contacts,
+    support_normals,
+    tool_geometry,
+)
 from mjx_tamp.samplers.grasp import (
     AntipodalPairs,
     GraspConfig,
@@ -16,6 +41,7 @@ from mjx_tamp.samplers.grasp import (
 from mjx_tamp.samplers.placement import (
     PENETRATION_TOL,
     PLACE_NORMAL_Z,
+    Orienting,
     PlacementSampler,
     SurfaceParams,
     place_object,
@@ -31,6 +57,7 @@ from mjx_tamp.samplers.trajectory import (
 )
 
 __all__ = [
+    "GRIPPER_TILT",
     "PENETRATION_TOL",
     "PERP_TOL",
     "PLACE_NORMAL_Z",
@@ -41,6 +68,7 @@ __all__ = [
     "GraspConfig",
     "GraspParams",
     "GraspSampler",
+    "Orienting",
     "PlacementSampler",
     "PushConfig",
     "PushTrajectory",
@@ -51,16 +79,28 @@ __all__ = [
     "SurfaceParams",
     "antipodal_pairs",
     "box_separation",
+    "closing_width",
     "contact_object",
     "depth_in_boxes",
+    "grasp_clear",
     "grasp_object",
     "gripper_boxes",
+    "gripper_check_points",
+    "gripper_contact_cloud",
+    "hull_depth",
+    "hull_planes",
+    "per_state",
     "place_object",
     "place_transform",
     "plan_to_pose",
+    "points_clear",
     "reachable_grasps",
     "sample_contacts",
     "sample_grasps",
     "sample_placements",
     "sample_push",
+    "support_normals",
+    "support_top",
+    "tool_geometry",
+    "world_planes",
 ]

@@ -104,6 +104,109 @@ def gripper_shape() -> Shape:
     ), mass=1.0)
 
 
+@functools.lru_cache(maxsize=8)
+def fingers_shape() -> Shape:
+    """The two closed fingers as the one box they form (TCP frame): inner faces touching, so
+    only the outer faces, the fingertips and the finger sides are surface."""
+    fx, fy, fz = panda.FINGER_HALF
+    zc = panda.FINGER_BASE + fz - panda.TCP_OFFSET
+    return Shape("fingers", (box((fx, 2 * fy, fz), pos=(0.0, 0.0, zc)),), mass=1.0)
+
+
+TIP_BAND = 0.004
+"""The fingertip region: the last TIP_BAND m of the closed fingers' sides."""
+SIDE_FRACTION = 0.5
+"""Share of the gripper's contact points on the fingers' sides within TIP_BAND of the tips (what
+pushes a thin object that lies low) ..."""
+TIP_FRACTION = 0.15
+"""... on the fingertip face (pushes with the fingers pointing at the target); the rest
+area-uniform over the closed fingers."""
+
+
+@functools.lru_cache(maxsize=8)
+def gripper_contact_cloud(n: int = CLOUD_POINTS, band: float = TIP_BAND,
+                          side_fraction: float = SIDE_FRACTION,
+                          tip_fraction: float = TIP_FRACTION, seed: int = 0) -> SurfaceCloud:
+    """Where the closed gripper touches what it pushes: ``n`` points (n, 3) with outward
+    normals on the closed fingers, TCP frame: a ``side_fraction`` on the finger sides (outer
+    faces and edges) within ``band`` of the tips, a ``tip_fraction`` on the fingertip face, the
+    rest area-uniform over the fingers. The hand is left out: it is too high to push anything
+    that lies low, and it is still checked for penetration."""
+    dense = fingers_shape().surface_cloud(16 * n, seed=seed)
+    pts, nrm = np.asarray(dense.points), np.asarray(dense.normals)
+    tip_z = panda.FINGER_BASE + 2 * panda.FINGER_HALF[2] - panda.TCP_OFFSET
+    face = nrm[:, 2] > 0.5
+    side = np.flatnonzero(~face & (nrm[:, 2] > -0.5) & (pts[:, 2] >= tip_z - band))
+    tip = np.flatnonzero(face)
+    rng = np.random.default_rng(seed)
+    k_side, k_tip = int(round(side_fraction * n)), int(round(tip_fraction * n))
+    sel = np.concatenate([rng.choice(side, k_side, replace=len(side) < k_side),
+                          rng.choice(tip, k_tip, replace=len(tip) < k_tip),
+                          rng.choice(len(pts), n - k_side - k_tip, replace=False)])
+    return SurfaceCloud(jnp.asarray(pts[sel], jnp.float32), jnp.asarray(nrm[sel], jnp.float32))
+
+
+def box_corners(boxes: Boxes) -> Array:
+    """The 8 corners (..., 8, 3) of each box (...)."""
+    signs = jnp.asarray(np.array(np.meshgrid(*[[-1.0, 1.0]] * 3, indexing="ij")).reshape(3, -1).T,
+                        jnp.float32)
+    local = signs * boxes.half[..., None, :]
+    return jnp.einsum("...ij,...kj->...ki", boxes.rot, local) + boxes.center[..., None, :]
+
+
+@functools.lru_cache(maxsize=8)
+def gripper_check_points(n: int = 256, seed: int = 0) -> Array:
+    """``n`` points (n, 3) of the closed gripper (hand and fingers, TCP frame) for penetration
+    checks: every box corner (the deepest point of a box in a flat face is a corner), then
+    surface samples, a third of them on the fingers."""
+    corners = np.asarray(box_corners(part_boxes(gripper_shape()))).reshape(-1, 3)
+    rest = n - len(corners)
+    fingers = np.asarray(cloud_subset(shape_cloud(fingers_shape()), rest // 3, seed))
+    whole = np.asarray(cloud_subset(shape_cloud(gripper_shape()), rest - rest // 3, seed))
+    return jnp.asarray(np.concatenate([corners, fingers, whole]), jnp.float32)
+
+
+HULL_FACES = 32
+"""Face planes per convex piece in :func:`hull_planes` (pieces with more use their bounding
+box instead)."""
+
+
+def _piece_planes(part) -> np.ndarray:
+    """Unique outward face planes (F, 4) of one convex piece in the object frame."""
+    from scipy.spatial import ConvexHull
+
+    mat = part.transform()
+    verts = np.asarray(part.local_mesh().vertices) @ mat[:3, :3].T + mat[:3, 3]
+    eq = ConvexHull(verts).equations
+    _, idx = np.unique(np.round(eq, 6), axis=0, return_index=True)
+    return eq[np.sort(idx)]
+
+
+def _box_planes(boxes: Boxes, i: int) -> np.ndarray:
+    rot, c, h = (np.asarray(x[i], np.float64) for x in (boxes.rot, boxes.center, boxes.half))
+    out = []
+    for a in range(3):
+        for s in (1.0, -1.0):
+            nrm = s * rot[:, a]
+            out.append([*nrm, -(nrm @ c) - h[a]])
+    return np.asarray(out)
+
+
+@functools.lru_cache(maxsize=64)
+def hull_planes(shape: Shape, faces: int = HULL_FACES) -> Array:
+    """Face planes (P, faces, 4) of every convex piece of ``shape`` (object frame): outward unit
+    normal n and offset d with n . x + d <= 0 inside, padded by repeating a plane. Exact for
+    boxes and convex pieces with at most ``faces`` faces; others use their bounding box."""
+    boxes = part_boxes(shape)
+    out = []
+    for i, part in enumerate(shape.parts):
+        eq = _box_planes(boxes, i) if part.kind is GeomKind.BOX else _piece_planes(part)
+        if len(eq) > faces:
+            eq = _box_planes(boxes, i)
+        out.append(np.resize(eq, (faces, 4)))
+    return jnp.asarray(np.asarray(out), jnp.float32)
+
+
 @functools.lru_cache(maxsize=16)
 def _table_shape(table) -> Shape:
     half = ((table.x[1] - table.x[0]) / 2, (table.y[1] - table.y[0]) / 2, table.thickness / 2)

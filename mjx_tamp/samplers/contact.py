@@ -3,9 +3,20 @@
 Definition: (p1, n1) on the tool (the held object, or the closed gripper in the TCP frame),
 (p2, n2) on the target with the world normal n2w perpendicular to the support normal n_s within
 PERP_TOL (|n2w . n_s| <= sin PERP_TOL: no pushing into the support); the tool's world pose T
-satisfies T p1 = T_target p2 and T n1 = -n2w, with a uniformly drawn rotation about n2w. A
-candidate is kept when no surface point of the posed tool lies deeper than PENETRATION_TOL inside
-another body (the target included). The push direction of move-with-contact is T n1 = -n2w.
+satisfies T p1 = T_target p2 and T n1 = -n2w, turned about n2w by a drawn angle. A candidate is
+kept when no check point of the posed tool lies deeper than PENETRATION_TOL inside another body
+(obstacle boxes; the target by its exact convex pieces); the gripper must moreover stay
+GRIPPER_CLEARANCE out of every body but the target (so that its approach passes the arm's
+collision check). The push direction of
+move-with-contact is T n1 = -n2w.
+
+Sampling (it changes how often candidates are valid, not the definition): p2 is drawn only among
+the target points that can pass the perpendicularity test. A held tool: p1 anywhere on its
+surface, the turn about n2w uniform. The gripper: p1 on the closed fingers (mostly their last
+:data:`bodies.TIP_BAND`: fingertip, outer faces, sides; the hand is too high to push anything
+that lies low), the turn chosen so that the fingers point against n_s within ``GRIPPER_TILT``
+(the hand stays above the fingertips, clear of the support), and the penetration check covers
+the whole gripper, box corners included.
 
 n_s is the normal of the support's upward surface point nearest to the target's centre.
 ``pose`` is the tool's pose in the target's frame (for the gripper: the TCP's).
@@ -23,28 +34,60 @@ import numpy as np
 
 from mjx_tamp.errors import ConfigError, UnknownNameError
 from mjx_tamp.geometry import Pose, SurfaceCloud
-from mjx_tamp.samplers import bodies
+from mjx_tamp.samplers import bodies, checks
 from mjx_tamp.samplers.base import SamplerKind, Samples, check_count, check_states, role_body
-from mjx_tamp.samplers.placement import CHECK_POINTS, PENETRATION_TOL, align_and_check
+from mjx_tamp.samplers.placement import (
+    CHECK_POINTS,
+    PENETRATION_TOL,
+    Orienting,
+    SurfaceParams,
+    align_candidates,
+)
 from mjx_tamp.sim.scene import GRIPPER, Scene
 from mjx_tamp.sim.state import State
 
 Array = jax.Array
 
 PERP_TOL = float(np.deg2rad(10.0))
+GRIPPER_TILT = float(np.deg2rad(15.0))
+"""The gripper's fingers point against the support normal give or take this much (rad)."""
+GRIPPER_CLEARANCE = 0.0005
+"""The gripper keeps this far (m) out of every body but the target."""
 
 
-@functools.partial(jax.jit, static_argnames=("n", "perp_tol", "tol"))
+@functools.partial(jax.jit, static_argnames=("n", "perp_tol", "tol", "obstacle_tol"))
 def sample_contacts(key: Array, tool: SurfaceCloud, tool_points: Array, target: SurfaceCloud,
                     target_pose: Pose, support_normal: Array, obstacles: bodies.Boxes, n: int,
-                    perp_tol: float = PERP_TOL, tol: float = PENETRATION_TOL) -> Samples:
+                    perp_tol: float = PERP_TOL, tol: float = PENETRATION_TOL,
+                    target_planes: Array | None = None,
+                    orienting: Orienting | None = None,
+                    obstacle_tol: float | None = None) -> Samples:
     """``n`` contacts per target pose (B,); ``support_normal`` (B, 3) unit, world.
 
-    Returns Samples(SurfaceParams (B, n), valid (B, n)).
+    (p2, n2) are drawn among the target points whose world normal is perpendicular to the
+    support normal within ``perp_tol`` (the rest cannot be valid). ``obstacles`` (B, K) world
+    boxes; ``target_planes`` (P, F, 4): the target's convex pieces (:func:`bodies.hull_planes`),
+    checked exactly (then leave the target out of ``obstacles``); ``orienting``: how the turn
+    about n2w is drawn (uniform when None); ``obstacle_tol``: how deep the tool may go into the
+    obstacles (``tol`` when None; negative: a clearance). Returns Samples(SurfaceParams (B, n),
+    valid (B, n)).
     """
-    params, clear = align_and_check(key, tool, tool_points, target, target_pose, obstacles, n,
-                                    tol)
-    perp = jnp.abs(jnp.sum(params.n2_world * support_normal[:, None], -1)) <= np.sin(perp_tol)
+    lim = float(np.sin(perp_tol))
+    obs_tol = tol if obstacle_tol is None else obstacle_tol
+    downs = -support_normal if orienting is None else orienting.down
+
+    def one(args) -> tuple[SurfaceParams, Array]:
+        """One state's n candidates (mapped over states sequentially to bound memory)."""
+        k, tp, ns, obs, down = args
+        params = align_candidates(k, tool, target, tp, n, ns, -lim, lim, orienting, down)
+        clear = checks.points_clear(params.world, tool_points, obs, obs_tol)
+        if target_planes is not None:
+            clear &= checks.hull_depth(params.world, tool_points, tp, target_planes) <= tol
+        return params, clear
+
+    params, clear = jax.lax.map(one, (jax.random.split(key, target_pose.pos.shape[0]),
+                                      target_pose, support_normal, obstacles, downs))
+    perp = jnp.abs(jnp.sum(params.n2_world * support_normal[:, None], -1)) <= lim
     return Samples(params, clear & perp)
 
 
@@ -77,6 +120,7 @@ class ContactSampler:
     support_role: str = "support"
     perp_tol: float = PERP_TOL
     tol: float = PENETRATION_TOL
+    gripper_tilt: float = GRIPPER_TILT
     name: str = "C"
     kind: SamplerKind = SamplerKind.CONTACT
 
@@ -85,6 +129,8 @@ class ContactSampler:
         if not 0 < self.perp_tol < np.pi / 2 or self.tol < 0:
             raise ConfigError(f"perp_tol must be in (0, pi/2) rad and tol >= 0, got "
                               f"{self.perp_tol}, {self.tol}")
+        if not 0 <= self.gripper_tilt <= np.pi:
+            raise ConfigError(f"gripper_tilt must be in [0, pi] rad, got {self.gripper_tilt}")
 
     @property
     def roles(self) -> tuple[str, ...]:
@@ -95,12 +141,12 @@ class ContactSampler:
         tool = roles.get(self.tool_role, GRIPPER)  # no tool bound: the gripper pushes
         return contact_object(key, scene, tool, role_body(scene, roles, self.target_role),
                               role_body(scene, roles, self.support_role), states, self.n,
-                              self.perp_tol, self.tol)
+                              self.perp_tol, self.tol, self.gripper_tilt)
 
 
 def contact_object(key: Array, scene: Scene, tool: str, target: str, support: str,
                    states: State, n: int, perp_tol: float = PERP_TOL,
-                   tol: float = PENETRATION_TOL) -> Samples:
+                   tol: float = PENETRATION_TOL, gripper_tilt: float = GRIPPER_TILT) -> Samples:
     """``n`` contacts (B, n) between ``tool`` (a movable object or ``"gripper"``) and movable
     ``target`` resting on ``support``."""
     tools = scene.object_names + (GRIPPER,)
@@ -114,12 +160,40 @@ def contact_object(key: Array, scene: Scene, tool: str, target: str, support: st
         raise UnknownNameError("support body", support, supports)
     check_count(n)
     qpos = check_states(scene, states)
-    tool_cloud = bodies.body_cloud(scene, tool)
     target_pose = bodies.body_poses(scene, target, qpos)
-    s_pose = bodies.body_poses(scene, support, qpos)
-    ns = _nearest_up_normal(bodies.body_cloud(scene, support), np.asarray(target_pose.pos),
-                            s_pose)
+    ns = jnp.asarray(support_normals(scene, target, support, qpos), jnp.float32)
+    cloud, points, orienting = tool_geometry(scene, tool, ns, gripper_tilt)
     return sample_contacts(
-        key, tool_cloud, bodies.cloud_subset(tool_cloud, CHECK_POINTS),
-        bodies.body_cloud(scene, target), target_pose, jnp.asarray(ns, jnp.float32),
-        bodies.obstacle_boxes(scene, qpos, exclude=(tool,)), n, float(perp_tol), float(tol))
+        key, cloud, points, bodies.body_cloud(scene, target), target_pose, ns,
+        bodies.obstacle_boxes(scene, qpos, exclude=(tool, target)), n, float(perp_tol),
+        float(tol), bodies.hull_planes(scene.shape(target)), orienting,
+        obstacle_tolerance(tool, tol))
+
+
+def obstacle_tolerance(tool: str, tol: float = PENETRATION_TOL) -> float:
+    """How deep ``tool`` may go into bodies other than the target: ``tol`` for a held object;
+    for the gripper none, with GRIPPER_CLEARANCE to spare (the arm's collision checker, which
+    vets the approach, tolerates only :data:`collision.PENETRATION_TOL`)."""
+    return -GRIPPER_CLEARANCE if tool == GRIPPER else float(tol)
+
+
+def support_normals(scene: Scene, target: str, support: str, qpos: np.ndarray) -> np.ndarray:
+    """n_s (B, 3): the world normal of ``support``'s upward surface point nearest the target's
+    centre in each state ``qpos`` (B, nq)."""
+    target_pose = bodies.body_poses(scene, target, qpos)
+    return _nearest_up_normal(bodies.body_cloud(scene, support), np.asarray(target_pose.pos),
+                              bodies.body_poses(scene, support, qpos))
+
+
+def tool_geometry(scene: Scene, tool: str, support_normal: Array,
+                  gripper_tilt: float = GRIPPER_TILT
+                  ) -> tuple[SurfaceCloud, Array, Orienting | None]:
+    """What C draws p1 from, what it checks for penetration and how it orients ``tool``: for a
+    held object its cloud, a subset of it and a uniform turn; for the gripper its closed
+    fingers' surface (mostly the fingertips), points of the whole gripper (corners included)
+    and the fingers pointed against the support normal (B, 3) within ``gripper_tilt``."""
+    if tool == GRIPPER:
+        return (bodies.gripper_contact_cloud(), bodies.gripper_check_points(CHECK_POINTS),
+                Orienting(jnp.array([0.0, 0.0, 1.0]), -support_normal, float(gripper_tilt)))
+    cloud = bodies.body_cloud(scene, tool)
+    return cloud, bodies.cloud_subset(cloud, CHECK_POINTS), None

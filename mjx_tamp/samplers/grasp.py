@@ -30,7 +30,7 @@ import numpy as np
 from mjx_tamp.errors import ConfigError, UnknownNameError
 from mjx_tamp.geometry import Pose, SurfaceCloud
 from mjx_tamp.robot import ik, panda
-from mjx_tamp.samplers import bodies
+from mjx_tamp.samplers import bodies, checks
 from mjx_tamp.samplers.base import SamplerKind, Samples, check_count, check_states, role_body
 from mjx_tamp.sim.scene import Scene
 from mjx_tamp.sim.state import State
@@ -146,19 +146,9 @@ def sample_grasps(key: Array, pairs: AntipodalPairs, self_points: Array, obj_pos
         rot = hand_rotation(n1, angle, flip)
         tcp = Pose.from_rotation_translation(rot, p1 - 0.5 * width[..., None] * n1)
 
-        grip = bodies.gripper_boxes(width)  # (n, 3) in the TCP frame
-        local = grip.transform(Pose(tcp.pos[:, None], tcp.quat[:, None]))  # object frame
-        depth = bodies.depth_in_boxes(self_points[None, None], bodies.Boxes(
-            local.center[..., None, :], local.rot[..., None, :, :], local.half[..., None, :]))
-        self_clear = jnp.all(depth <= config.self_tol, axis=(-1, -2))  # (n,)
-
-        world = local.transform(Pose(pose.pos, pose.quat))
-        sep = bodies.box_separation(
-            bodies.Boxes(world.center[..., None, :], world.rot[..., None, :, :],
-                         world.half[..., None, :]),
-            bodies.Boxes(obs.center, obs.rot, obs.half))  # (n, 3, K)
-        clear = jnp.all(sep >= config.clearance, axis=(-1, -2))
-        return GraspParams(tcp, p1, n1, p2, n2, width), (pairs.count > 0) & self_clear & clear
+        clear = checks.grasp_clear(tcp, width, self_points, pose, obs, config.clearance,
+                                   config.self_tol)
+        return GraspParams(tcp, p1, n1, p2, n2, width), (pairs.count > 0) & clear
 
     params, valid = jax.lax.map(one, (jax.random.split(key, b), obj_pose, obstacles))
     return Samples(params, valid)

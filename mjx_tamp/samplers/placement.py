@@ -6,6 +6,8 @@ T p1 = T_support p2 and T n1 = -n2w, with a uniformly drawn rotation about n2w. 
 kept when, in addition, no surface point of the placed object lies deeper than PENETRATION_TOL
 inside any other body (table, fixtures, other objects; oriented boxes, see :mod:`bodies`).
 The result ``pose`` is the held object's pose in the support's frame (the ``place`` slot).
+p2 is drawn only among the support points whose world normal passes the n2w . z test (so more
+candidates are valid; the valid ones are distributed as by rejection).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import jax.numpy as jnp
 
 from mjx_tamp.errors import ConfigError, UnknownNameError
 from mjx_tamp.geometry import Pose, SurfaceCloud
-from mjx_tamp.samplers import bodies
+from mjx_tamp.samplers import bodies, checks
 from mjx_tamp.samplers.base import (
     SamplerKind,
     Samples,
@@ -66,36 +68,73 @@ def place_transform(p1, n1, p2, n2, angle) -> Pose:
     return Pose.from_rotation_translation(rot, trans)
 
 
-def _draw(key: Array, cloud: SurfaceCloud, shape: tuple[int, ...]) -> tuple[Array, Array]:
-    idx = jax.random.randint(key, shape, 0, cloud.points.shape[0])
-    return cloud.points[idx], cloud.normals[idx]
+def draw_filtered(key: Array, cloud: SurfaceCloud, world_normals: Array, axis: Array,
+                  lo: float, hi: float, n: int) -> tuple[Array, Array, Array]:
+    """``n`` draws (p, normal, world normal; each (n, 3)) from ``cloud``, uniform among the
+    points whose world normal (``world_normals`` (M, 3)) has ``lo <= n . axis <= hi`` (``axis``
+    (3,)); uniform over the whole cloud when no point qualifies (then all fail the caller's
+    test). Drawing only from the points that can pass changes how many candidates are valid,
+    not which ones: the valid candidates have the same distribution as by rejection."""
+    dots = world_normals @ axis
+    ok = (dots >= lo) & (dots <= hi)
+    count = jnp.sum(ok)
+    cum = jnp.cumsum(ok)
+    u = jax.random.randint(key, (n,), 0, jnp.maximum(count, 1))
+    picked = jnp.searchsorted(cum, u, side="right")
+    uniform = jax.random.randint(jax.random.fold_in(key, 1), (n,), 0, cloud.points.shape[0])
+    idx = jnp.where(count > 0, jnp.minimum(picked, cloud.points.shape[0] - 1), uniform)
+    return cloud.points[idx], cloud.normals[idx], world_normals[idx]
 
 
-def align_and_check(key: Array, moved: SurfaceCloud, moved_points: Array, other: SurfaceCloud,
-                    other_pose: Pose, obstacles: bodies.Boxes, n: int, tol: float
-                    ) -> tuple[SurfaceParams, Array]:
-    """Shared by P and C: draws (p1, n1) on ``moved`` and (p2, n2) on ``other`` (posed by
-    ``other_pose`` (B,)), aligns them, and checks the moved body's points (S, 3) against
-    ``obstacles`` (B, K). Returns (params (B, n), clear (B, n))."""
-    b = other_pose.pos.shape[0]
+def pointing_angle(rot0: Array, axis_local: Array, k: Array, down: Array) -> tuple[Array, Array]:
+    """The turn (n,) about unit ``k`` (n, 3) that brings ``rot0 @ axis_local`` (rot0 (n, 3, 3),
+    axis_local (3,)) closest to ``down`` (3,), and whether it is defined (n,) (False when the
+    axis lies along k, so that no turn moves it)."""
+    a = jnp.einsum("nij,j->ni", rot0, axis_local)
+    a_perp = a - jnp.sum(a * k, -1, keepdims=True) * k
+    d_perp = down - jnp.sum(down * k, -1, keepdims=True) * k
+    ang = jnp.arctan2(jnp.sum(k * jnp.cross(a_perp, d_perp), -1), jnp.sum(a_perp * d_perp, -1))
+    defined = (jnp.linalg.norm(a_perp, axis=-1) > 0.2) & (jnp.linalg.norm(d_perp, axis=-1) > 0.2)
+    return ang, defined
 
-    def one(args) -> tuple[SurfaceParams, Array]:
-        """One state's n candidates (mapped over states sequentially to bound memory)."""
-        k, op, obs = args
-        k1, k2, k3 = jax.random.split(k, 3)
-        p1, n1 = _draw(k1, moved, (n,))
-        p2, n2 = _draw(k2, other, (n,))
-        p2w, n2w = op.apply(p2), op.rotate(n2)
-        angle = jax.random.uniform(k3, (n,), maxval=2 * jnp.pi)
-        rot, trans = bodies.surface_alignment(p1, n1, p2w, n2w, angle)
-        world = Pose.from_rotation_translation(rot, trans)
-        pts = jnp.einsum("nij,sj->nsi", rot, moved_points) + trans[:, None]
-        depth = bodies.depth_in_boxes(pts[..., None, :], obs)  # (n, S, K)
-        clear = jnp.all(depth <= tol, axis=(-1, -2))
-        op_n = Pose(jnp.broadcast_to(op.pos, (n, 3)), jnp.broadcast_to(op.quat, (n, 4)))
-        return SurfaceParams(op_n.inverse() @ world, world, p1, n1, p2, n2, n2w), clear
 
-    return jax.lax.map(one, (jax.random.split(key, b), other_pose, obstacles))
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Orienting:
+    """How the free turn about n2w is drawn: uniformly, or (for a tool with an approach axis,
+    the gripper) so that ``axis`` (3,) of the moved body points along ``down`` (B, 3) world,
+    give or take a uniform ``tilt`` (rad); uniformly where the axis lies along n2w."""
+
+    axis: Array
+    down: Array
+    tilt: float = dataclasses.field(metadata={"static": True}, default=0.0)
+
+
+def align_candidates(key: Array, moved: SurfaceCloud, other: SurfaceCloud, other_pose: Pose,
+                     n: int, normal_axis: Array, lo: float, hi: float,
+                     orienting: Orienting | None = None, down: Array | None = None
+                     ) -> SurfaceParams:
+    """One state's ``n`` candidates (shared by P and C): (p1, n1) on ``moved``, (p2, n2) on
+    ``other`` (posed by ``other_pose`` (), drawn among the points with ``lo <= n2w .
+    normal_axis <= hi``), aligned so that T p1 = T_o p2 and T n1 = -n2w, turned about n2w as
+    ``orienting`` says (``down`` (3,): this state's row of ``orienting.down``)."""
+    k1, k2, k3 = jax.random.split(key, 3)
+    idx = jax.random.randint(k1, (n,), 0, moved.points.shape[0])
+    p1, n1 = moved.points[idx], moved.normals[idx]
+    p2, n2, n2w = draw_filtered(k2, other, other_pose.rotate(other.normals), normal_axis, lo,
+                                hi, n)
+    p2w = other_pose.apply(p2)
+    angle = jax.random.uniform(k3, (n,), maxval=2 * jnp.pi)
+    if orienting is not None:
+        rot0 = bodies.align_rotation(n1, -n2w)
+        aim, defined = pointing_angle(rot0, orienting.axis, n2w, down)
+        jitter = jax.random.uniform(jax.random.fold_in(k3, 1), (n,), minval=-orienting.tilt,
+                                    maxval=orienting.tilt)
+        angle = jnp.where(defined, aim + jitter, angle)
+    rot, trans = bodies.surface_alignment(p1, n1, p2w, n2w, angle)
+    world = Pose.from_rotation_translation(rot, trans)
+    op_n = Pose(jnp.broadcast_to(other_pose.pos, (n, 3)), jnp.broadcast_to(other_pose.quat, (n, 4)))
+    return SurfaceParams(op_n.inverse() @ world, world, p1, n1, p2, n2, n2w)
 
 
 @functools.partial(jax.jit, static_argnames=("n", "normal_z", "tol"))
@@ -104,8 +143,15 @@ def sample_placements(key: Array, held: SurfaceCloud, held_points: Array, suppor
                       normal_z: float = PLACE_NORMAL_Z, tol: float = PENETRATION_TOL
                       ) -> Samples:
     """``n`` placements per support pose (B,): Samples(SurfaceParams (B, n), valid (B, n))."""
-    params, clear = align_and_check(key, held, held_points, support, support_pose, obstacles,
-                                    n, tol)
+    up = jnp.array([0.0, 0.0, 1.0])
+
+    def one(args) -> tuple[SurfaceParams, Array]:
+        k, sp, obs = args
+        params = align_candidates(k, held, support, sp, n, up, normal_z + 1e-6, 2.0)
+        return params, checks.points_clear(params.world, held_points, obs, tol)
+
+    params, clear = jax.lax.map(one, (jax.random.split(key, support_pose.pos.shape[0]),
+                                      support_pose, obstacles))
     return Samples(params, clear & (params.n2_world[..., 2] > normal_z))
 
 
@@ -156,5 +202,6 @@ def place_object(key: Array, scene: Scene, held: str, support: str, states: Stat
         bodies.obstacle_boxes(scene, qpos, exclude=(held,)), n, float(normal_z), float(tol))
 
 
-__all__ = ["PLACE_NORMAL_Z", "PENETRATION_TOL", "PlacementSampler", "SurfaceParams",
-           "place_object", "place_transform", "sample_placements"]
+__all__ = ["CHECK_POINTS", "PLACE_NORMAL_Z", "PENETRATION_TOL", "Orienting", "PlacementSampler",
+           "SurfaceParams", "align_candidates", "draw_filtered", "place_object",
+           "place_transform", "pointing_angle", "sample_placements"]

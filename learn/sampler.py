@@ -1,0 +1,261 @@
+"""Learned samplers: a fitted p(params | context) behind the planner's Sampler protocol.
+
+:class:`LearnedSampler` computes each state's context (:mod:`learn.features`), draws ``n``
+parameter vectors per state from the mixture density network, decodes them into the parameter
+structures the generic samplers return, and marks them valid with the generic samplers' own
+cheap checks (:mod:`mjx_tamp.samplers.checks`):
+- GRASP -> :class:`GraspParams`: the TCP pose as drawn; the fingers' closing width where they
+  stop on the object (:func:`checks.closing_width`), p1/p2 the finger contacts on the closing
+  line (n1 = the TCP's y axis, n2 = -n1). Valid: the object lies between the fingers, the width
+  is within the gripper's range, and :func:`checks.grasp_clear` (G's clearance and self tests).
+- PLACEMENT -> :class:`SurfaceParams`: the drawn pose in the support frame, moved along the
+  world z so that the held object's lowest surface point (p1, n1) rests on the top of the
+  support's convex pieces on that vertical line (p2, n2: the point and its face normal).
+  Valid: the line crosses the support, that face looks up (n2w . z > PLACE_NORMAL_Z), and
+  :func:`checks.points_clear` (P's penetration test).
+- CONTACT -> :class:`SurfaceParams`: the drawn tool pose in the target frame and push direction
+  (n2_world = -push, world); p2 the target point furthest along n2 (the face pushed), p1 the
+  same point in the tool frame and n1 = -n2w in the tool frame, so T p1 = T_target p2 and
+  T n1 = -n2w hold. Valid: C's tests (push perpendicular to the support normal, no
+  penetration, the target by its exact pieces) and some tool point within CONTACT_GAP of the
+  target.
+:func:`training_pairs` turns the planner's recorded slot values into (context, params) rows.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Mapping
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from learn import features, training
+from learn.features import FeatureSpec
+from mjx_tamp.errors import ConfigError, ParameterError
+from mjx_tamp.geometry import Pose, SurfaceCloud
+from mjx_tamp.samplers import bodies, checks, contact, grasp, placement
+from mjx_tamp.samplers.base import SamplerKind, Samples, check_count, check_states, role_body
+from mjx_tamp.sim.scene import GRIPPER, Scene
+from mjx_tamp.sim.state import State
+
+Array = jax.Array
+
+CONTACT_GAP = 0.01
+"""A learned contact needs a tool point within this (m) of the target."""
+DEFAULT_SPEC = FeatureSpec()
+DEFAULT_GRASP = grasp.GraspConfig()
+
+
+# ---------------------------------------------------------------------------------------------
+# decoding + checks, jitted per slot (one state at a time, mapped over the batch)
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def _grasp_checks(tcp: Pose, surface: Array, self_points: Array, obj_pose: Pose,
+                  obstacles: bodies.Boxes, config: grasp.GraspConfig) -> Samples:
+    def one(tcp, obj_pose, obs):
+        width, between = checks.closing_width(tcp, surface)
+        ok = between & (width >= config.min_width) & (width <= config.max_width)
+        ok &= checks.grasp_clear(tcp, width, self_points, obj_pose, obs, config.clearance,
+                                 config.self_tol)
+        y = tcp.rotation()[..., 1]
+        half = 0.5 * width[:, None]
+        return grasp.GraspParams(tcp, tcp.pos + half * y, y, tcp.pos - half * y, -y, width), ok
+
+    params, ok = checks.per_state(one, tcp, obj_pose, obstacles)
+    return Samples(params, ok)
+
+
+@functools.partial(jax.jit, static_argnames=("normal_z", "tol"))
+def _placement_checks(pose: Pose, held: SurfaceCloud, held_points: Array, support_planes: Array,
+                      support_pose: Pose, obstacles: bodies.Boxes, normal_z: float, tol: float
+                      ) -> Samples:
+    def one(pose, sp, obs):
+        n = pose.pos.shape[0]
+        sp_n = Pose(jnp.broadcast_to(sp.pos, (n, 3)), jnp.broadcast_to(sp.quat, (n, 4)))
+        world = sp_n @ pose
+        low = jnp.argmin(checks.posed_points(world, held.points)[..., 2], -1)  # (n,)
+        p1, n1 = held.points[low], held.normals[low]
+        p1w = world.apply(p1)
+        z, n2w, crossed = checks.support_top(checks.world_planes(support_planes, sp), p1w[:, :2])
+        z = jnp.where(crossed, z, p1w[:, 2])
+        world = Pose(world.pos.at[:, 2].add(z - p1w[:, 2]), world.quat)
+        p2w = p1w.at[:, 2].set(z)
+        ok = crossed & (n2w[:, 2] > normal_z)
+        ok &= checks.points_clear(world, held_points, obs, tol)
+        params = placement.SurfaceParams(sp_n.inverse() @ world, world, p1, n1,
+                                         sp_n.inverse().apply(p2w), sp_n.inverse().rotate(n2w),
+                                         n2w)
+        return params, ok
+
+    params, ok = checks.per_state(one, pose, support_pose, obstacles)
+    return Samples(params, ok)
+
+
+@functools.partial(jax.jit, static_argnames=("perp_tol", "tol", "obstacle_tol"))
+def _contact_checks(pose: Pose, push: Array, tool_points: Array, target: SurfaceCloud,
+                    target_pose: Pose, planes: Array, support_normal: Array,
+                    obstacles: bodies.Boxes, perp_tol: float, tol: float, obstacle_tol: float
+                    ) -> Samples:
+    lim = float(np.sin(perp_tol))
+
+    def one(pose, push, tp, ns, obs):
+        n = pose.pos.shape[0]
+        tp_n = Pose(jnp.broadcast_to(tp.pos, (n, 3)), jnp.broadcast_to(tp.quat, (n, 4)))
+        world = tp_n @ pose
+        n2 = -push  # target frame
+        n2w = tp.rotate(n2)
+        p2 = target.points[jnp.argmax(n2 @ target.points.T, -1)]
+        p1 = world.inverse().apply(tp.apply(p2))
+        n1 = world.inverse().rotate(-n2w)
+        depth = checks.hull_depth(world, tool_points, tp, planes)
+        ok = (jnp.abs(n2w @ ns) <= lim) & (depth <= tol) & (-depth <= CONTACT_GAP)
+        ok &= checks.points_clear(world, tool_points, obs, obstacle_tol)
+        return placement.SurfaceParams(pose, world, p1, n1, p2, n2, n2w), ok
+
+    params, ok = checks.per_state(one, pose, push, target_pose, support_normal, obstacles)
+    return Samples(params, ok)
+
+
+# ---------------------------------------------------------------------------------------------
+
+def _sampler_kind(kind) -> SamplerKind:
+    return SamplerKind(features.slot_name(kind))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LearnedSampler:
+    """A learned sampler for one slot: ``kind`` (GRASP, PLACEMENT or CONTACT; a SamplerKind, a
+    SlotKind or its name), ``fitted`` p(params | context) trained on this ``spec``'s vectors,
+    ``n`` candidates per state at ``temperature``; ``roles`` default to the planner's names
+    (:data:`features.ROLES`). A CONTACT sampler with no tool bound pushes with the gripper."""
+
+    kind: SamplerKind
+    fitted: training.Fitted
+    spec: FeatureSpec = FeatureSpec()
+    name: str = "learned"
+    n: int = 64
+    roles: tuple[str, ...] = ()
+    temperature: float = 1.0
+    grasp_config: grasp.GraspConfig = grasp.GraspConfig()
+    normal_z: float = placement.PLACE_NORMAL_Z
+    perp_tol: float = contact.PERP_TOL
+    tol: float = placement.PENETRATION_TOL
+
+    def __post_init__(self):
+        kind = _sampler_kind(self.kind)
+        object.__setattr__(self, "kind", kind)
+        check_count(self.n)
+        slot = kind.value
+        roles = tuple(self.roles) or features.ROLES[slot]
+        if len(roles) != len(features.ROLES[slot]):
+            raise ConfigError(f"a {slot} sampler needs {len(features.ROLES[slot])} role names "
+                              f"{features.ROLES[slot]}, got {roles}")
+        object.__setattr__(self, "roles", roles)
+        cfg = self.fitted.config
+        c, p = features.context_dim(slot), features.param_dim(slot)
+        if (cfg.context_dim, cfg.param_dim) != (c, p):
+            raise ConfigError(f"the model maps context {cfg.context_dim} -> params "
+                              f"{cfg.param_dim}; the {slot} slot of feature spec "
+                              f"{self.spec.name!r} v{self.spec.version} needs {c} -> {p}")
+        if not self.temperature > 0:
+            raise ConfigError(f"temperature must be positive, got {self.temperature}")
+
+    def bodies_of(self, scene: Scene, roles: Mapping[str, str]) -> dict[str, str]:
+        """Canonical role -> body name, from the caller's role mapping."""
+        canon = features.ROLES[self.kind.value]
+        out = {}
+        for c, r in zip(canon, self.roles, strict=True):
+            if c == "tool" and r not in roles:
+                out[c] = GRIPPER
+            else:
+                out[c] = role_body(scene, roles, r)
+        return out
+
+    def draw(self, key: Array, context: np.ndarray) -> np.ndarray:
+        """Parameter vectors (B, n, P) for context rows (B, C)."""
+        b = context.shape[0]
+        flat = training.sample(self.fitted, key, np.repeat(context, self.n, 0),
+                               self.temperature)
+        return np.asarray(flat, np.float64).reshape(b, self.n, -1)
+
+    def __call__(self, key: Array, scene: Scene, roles: Mapping[str, str], states: State
+                 ) -> Samples:
+        names = self.bodies_of(scene, roles)
+        qpos = check_states(scene, states)
+        ctx = features.context(self.kind, scene, names, qpos, self.spec)
+        vec = self.draw(key, ctx)
+        slot = self.kind.value
+        if slot == "grasp":
+            return decode_grasps(scene, names["object"], qpos, vec, self.grasp_config)
+        if slot == "placement":
+            return decode_placements(scene, names["object"], names["support"], qpos, vec,
+                                     self.normal_z, self.tol)
+        return decode_contacts(scene, names["tool"], names["target"], names["support"], qpos,
+                               vec, self.perp_tol, self.tol)
+
+
+def _f32(x) -> Array:
+    return jnp.asarray(np.asarray(x, np.float64), jnp.float32)
+
+
+def decode_grasps(scene: Scene, obj: str, qpos: np.ndarray, vec: np.ndarray,
+                  config: grasp.GraspConfig = DEFAULT_GRASP) -> Samples:
+    """Grasp vectors (B, n, 9) -> Samples(GraspParams (B, n), valid (B, n))."""
+    pos, quat = features.vector_to_pose(vec)
+    cloud = bodies.body_cloud(scene, obj)
+    _, self_points = grasp.shape_pairs(scene, obj, config)
+    return _grasp_checks(Pose(_f32(pos), _f32(quat)), cloud.points, self_points,
+                         bodies.body_poses(scene, obj, qpos),
+                         bodies.obstacle_boxes(scene, qpos, exclude=(obj,)), config)
+
+
+def decode_placements(scene: Scene, held: str, support: str, qpos: np.ndarray, vec: np.ndarray,
+                      normal_z: float = placement.PLACE_NORMAL_Z,
+                      tol: float = placement.PENETRATION_TOL) -> Samples:
+    """Placement vectors (B, n, 9) -> Samples(SurfaceParams (B, n), valid (B, n))."""
+    pos, quat = features.vector_to_pose(vec)
+    held_cloud = bodies.body_cloud(scene, held)
+    return _placement_checks(Pose(_f32(pos), _f32(quat)), held_cloud,
+                             bodies.cloud_subset(held_cloud, placement.CHECK_POINTS),
+                             bodies.hull_planes(bodies.body_shape(scene, support)),
+                             bodies.body_poses(scene, support, qpos),
+                             bodies.obstacle_boxes(scene, qpos, exclude=(held,)),
+                             float(normal_z), float(tol))
+
+
+def decode_contacts(scene: Scene, tool: str, target: str, support: str, qpos: np.ndarray,
+                    vec: np.ndarray, perp_tol: float = contact.PERP_TOL,
+                    tol: float = placement.PENETRATION_TOL) -> Samples:
+    """Contact vectors (B, n, 12) -> Samples(SurfaceParams (B, n), valid (B, n))."""
+    pos, quat, push = features.decode_contact(vec)
+    ns = jnp.asarray(contact.support_normals(scene, target, support, qpos), jnp.float32)
+    _, points, _ = contact.tool_geometry(scene, tool, ns)
+    return _contact_checks(Pose(_f32(pos), _f32(quat)), _f32(push), points,
+                           bodies.body_cloud(scene, target), bodies.body_poses(scene, target, qpos),
+                           bodies.hull_planes(scene.shape(target)), ns,
+                           bodies.obstacle_boxes(scene, qpos, exclude=(tool, target)),
+                           float(perp_tol), float(tol), contact.obstacle_tolerance(tool, tol))
+
+
+def training_pairs(kind, scene: Scene, roles: Mapping[str, str], states: State | np.ndarray,
+                   values: np.ndarray, spec: FeatureSpec = DEFAULT_SPEC
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """(context (N, C), params (N, P)) from planner-recorded slot ``values`` (N, ...) (a
+    Proposal's ``values[slot]``) and the N states they were sampled in (``qpos`` (N, nq)).
+    ``roles``: the planner's role -> body mapping (:func:`mjx_tamp.actions.roles_of`)."""
+    slot = features.slot_name(kind)
+    qpos = np.asarray(states.qpos if isinstance(states, State) else states, np.float64)
+    values = np.asarray(values, np.float64)
+    if qpos.ndim != 2 or len(qpos) != len(values):
+        raise ParameterError(f"need one state per value: qpos {qpos.shape}, values "
+                             f"{values.shape}")
+    names = {r: roles.get(r, GRIPPER) if r == "tool" else roles[r]
+             for r in features.ROLES[slot] if r in roles or r == "tool"}
+    ctx = features.context(slot, scene, names, qpos, spec)
+    target_quat = None
+    if slot == "contact":
+        target_quat = np.asarray(bodies.body_poses(scene, names["target"], qpos).quat)
+    return ctx, features.encode_values(slot, values, target_quat)

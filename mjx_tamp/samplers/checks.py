@@ -1,0 +1,122 @@
+"""The cheap geometric checks shared by the generic samplers and the learned ones.
+
+Each check works on the N candidates of one state (shapes below) so that a sampler maps it over
+its batch of states with ``jax.lax.map`` (bounded memory); :func:`per_state` does that mapping
+for callers holding (B, N) candidates. Every function here is pure and jittable.
+
+- :func:`grasp_clear`: the hand and the swept fingers keep ``clearance`` from every obstacle box
+  and no point of the grasped object lies deeper than ``self_tol`` inside them;
+- :func:`closing_width`: how far apart the fingers stop when they close at a TCP pose (the
+  outermost object points in the fingers' footprint), for grasps that do not come from a pair;
+- :func:`points_clear`: no check point of a posed body lies deeper than ``tol`` inside an
+  obstacle box (P and C);
+- :func:`hull_depth`: how deep posed points go into a body's convex pieces, exactly (C's target);
+- :func:`support_top`: where a vertical line leaves a support's convex pieces upwards (to rest a
+  placed object on it).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from mjx_tamp.geometry import Pose
+from mjx_tamp.robot import panda
+from mjx_tamp.samplers import bodies
+
+Array = jax.Array
+
+
+def per_state(fn, *batched):
+    """``fn`` applied to each state's slice of the (B, ...) pytrees ``batched``, one state at a
+    time (``jax.lax.map``); returns the stacked results (B, ...)."""
+    return jax.lax.map(lambda args: fn(*args), batched)
+
+
+def grasp_clear(tcp: Pose, width: Array, self_points: Array, obj_pose: Pose,
+                obstacles: bodies.Boxes, clearance: float, self_tol: float) -> Array:
+    """(N,) bool: the gripper at ``tcp`` (Pose (N,), object frame) closed on ``width`` (N,) m
+    clears the obstacles (Boxes (K,), world) by ``clearance`` and the object's own points
+    ``self_points`` (S, 3) (object frame) by ``self_tol``; ``obj_pose`` Pose () world."""
+    grip = bodies.gripper_boxes(width)  # (N, 3) in the TCP frame
+    local = grip.transform(Pose(tcp.pos[:, None], tcp.quat[:, None]))  # object frame
+    depth = bodies.depth_in_boxes(self_points[None, None], bodies.Boxes(
+        local.center[..., None, :], local.rot[..., None, :, :], local.half[..., None, :]))
+    self_ok = jnp.all(depth <= self_tol, axis=(-1, -2))
+    world = local.transform(Pose(obj_pose.pos, obj_pose.quat))
+    sep = bodies.box_separation(
+        bodies.Boxes(world.center[..., None, :], world.rot[..., None, :, :],
+                     world.half[..., None, :]),
+        bodies.Boxes(obstacles.center, obstacles.rot, obstacles.half))  # (N, 3, K)
+    return self_ok & jnp.all(sep >= clearance, axis=(-1, -2))
+
+
+def closing_width(tcp: Pose, points: Array) -> tuple[Array, Array]:
+    """Where the fingers stop when they close at ``tcp`` (Pose (N,), object frame) on an object
+    with surface ``points`` (S, 3), object frame.
+
+    The fingers' footprint is the finger box's x-z extent (TCP frame); the fingers slide along y
+    and stop at the outermost object points in it: width (N,) = 2 max |y| over those points.
+    ``between`` (N,) is True when the footprint holds object points on both sides of the TCP
+    (the object lies between the fingers); otherwise the width is 0.
+    """
+    fx, _, fz = panda.FINGER_HALF
+    z0 = panda.FINGER_BASE - panda.TCP_OFFSET
+    local = jnp.einsum("nji,nsj->nsi", tcp.rotation(), points[None] - tcp.pos[:, None])
+    inside = ((jnp.abs(local[..., 0]) <= fx) & (local[..., 2] >= z0)
+              & (local[..., 2] <= z0 + 2 * fz))
+    y = local[..., 1]
+    pos = jnp.any(inside & (y > 0), -1)
+    neg = jnp.any(inside & (y < 0), -1)
+    width = 2 * jnp.max(jnp.where(inside, jnp.abs(y), 0.0), -1)
+    between = pos & neg
+    return jnp.where(between, width, 0.0), between
+
+
+def posed_points(world: Pose, points: Array) -> Array:
+    """Points (S, 3) of a body in its frame, posed by ``world`` (N,): (N, S, 3)."""
+    return jnp.einsum("nij,sj->nsi", world.rotation(), points) + world.pos[:, None]
+
+
+def points_clear(world: Pose, points: Array, obstacles: bodies.Boxes, tol: float) -> Array:
+    """(N,) bool: no point (S, 3) of the body posed by ``world`` (Pose (N,)) lies deeper than
+    ``tol`` inside an obstacle box (Boxes (K,), world)."""
+    depth = bodies.depth_in_boxes(posed_points(world, points)[..., None, :], obstacles)
+    return jnp.all(depth <= tol, axis=(-1, -2))
+
+
+def hull_depth(world: Pose, points: Array, hull_pose: Pose, planes: Array) -> Array:
+    """(N,): the deepest any point (S, 3) of the body posed by ``world`` (Pose (N,)) lies inside
+    a convex piece (``planes`` (P, F, 4): outward unit normal, offset; n . x + d <= 0 inside)
+    of the body posed by ``hull_pose`` (Pose ()). Negative when every point is outside: then
+    minus a lower bound on the gap (the distance to the nearest face plane)."""
+    pts = posed_points(world, points)  # (N, S, 3) world
+    local = hull_pose.inverse().apply(pts)
+    signed = jnp.einsum("pfj,nsj->nspf", planes[..., :3], local) + planes[..., 3]
+    return jnp.max(-jnp.max(signed, -1), axis=(-1, -2))
+
+
+def support_top(planes: Array, xy: Array) -> tuple[Array, Array, Array]:
+    """Where vertical lines through ``xy`` (n, 2) leave convex pieces (``planes`` (P, F, 4),
+    world) upwards: the highest top over the pieces they cross, z (n,), its face normal
+    (n, 3), and whether any piece is crossed (n,)."""
+    nrm, d = planes[..., :3], planes[..., 3]  # (P, F, 3), (P, F)
+    lin = jnp.einsum("pfj,nj->npf", nrm[..., :2], xy) + d  # n_xy . xy + d
+    nz = nrm[..., 2]
+    up, down = nz > 1e-6, nz < -1e-6
+    bound = -lin / jnp.where(jnp.abs(nz) > 1e-6, nz, 1.0)  # z where the line meets the plane
+    top = jnp.min(jnp.where(up, bound, jnp.inf), -1)  # (n, P)
+    bottom = jnp.max(jnp.where(down, bound, -jnp.inf), -1)
+    side_ok = jnp.all(jnp.where(up | down, True, lin <= 1e-6), -1)
+    crossed = side_ok & (bottom <= top) & jnp.isfinite(top)
+    z = jnp.where(crossed, top, -jnp.inf)
+    piece = jnp.argmax(z, -1)  # (n,)
+    z_top = jnp.take_along_axis(z, piece[:, None], -1)[:, 0]
+    face = jnp.argmin(jnp.where(up, bound, jnp.inf)[jnp.arange(xy.shape[0]), piece], -1)
+    return z_top, nrm[piece, face], jnp.any(crossed, -1)
+
+
+def world_planes(planes: Array, pose: Pose) -> Array:
+    """Face planes (P, F, 4) in a body's frame -> the world, for the body at ``pose`` ()."""
+    n = pose.rotate(planes[..., :3])
+    return jnp.concatenate([n, planes[..., 3:] - jnp.sum(n * pose.pos, -1, keepdims=True)], -1)

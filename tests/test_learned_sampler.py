@@ -1,0 +1,282 @@
+"""Learned samplers: parameter encodings round-trip, features are deterministic and sized by the
+spec, and an MDN fitted on grasps of the L-stick near the free end of its handle samples valid
+grasps there, through the Sampler protocol and the planner's Proposer."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import envs
+from learn import features, mdn, training
+from learn.features import FeatureSpec
+from learn.sampler import (
+    LearnedSampler,
+    decode_contacts,
+    decode_grasps,
+    decode_placements,
+    training_pairs,
+)
+from mjx_tamp.errors import CheckpointError, ConfigError, UnknownNameError
+from mjx_tamp.samplers import (
+    ContactSampler,
+    GraspSampler,
+    PlacementSampler,
+    SampleCounter,
+    Sampler,
+    SamplerKind,
+)
+from mjx_tamp.sim import State
+from mjx_tamp.symbolic import SlotKind
+
+END_X = -0.08  # synthetic successes: the TCP at the handle's free end, x < END_X (object frame)
+
+
+def random_poses(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    q = Rotation.random(n, random_state=seed).as_quat()[:, [3, 0, 1, 2]]
+    return rng.normal(size=(n, 3)) * 0.2, q
+
+
+def same_rotation(qa, qb) -> np.ndarray:
+    return np.abs(np.sum(np.asarray(qa) * np.asarray(qb), -1))
+
+
+def test_pose_vectors_round_trip():
+    pos, quat = random_poses(200)
+    v = features.pose_to_vector(pos, quat)
+    assert v.shape == (200, 9)
+    p2, q2 = features.vector_to_pose(v)
+    np.testing.assert_allclose(p2, pos, atol=1e-6)
+    np.testing.assert_allclose(same_rotation(q2, quat), 1.0, atol=1e-6)
+    # Gram-Schmidt makes any 6 numbers a rotation, and keeps the first column's direction
+    noisy = v.astype(np.float64) + np.random.default_rng(1).normal(size=v.shape) * 0.1
+    r = features.rot_from_6d(noisy[:, 3:])
+    np.testing.assert_allclose(np.einsum("nji,njk->nik", r, r), np.broadcast_to(
+        np.eye(3), r.shape), atol=1e-9)
+    np.testing.assert_allclose(np.linalg.det(r), 1.0, atol=1e-9)
+    a = noisy[:, 3:6] / np.linalg.norm(noisy[:, 3:6], axis=-1, keepdims=True)
+    np.testing.assert_allclose(r[:, :, 0], a, atol=1e-9)
+
+
+def test_slot_values_round_trip():
+    pos, quat = random_poses(50, seed=2)
+    values = np.concatenate([pos, quat], -1)
+    for kind in ("grasp", "placement"):
+        v = features.encode_values(kind, values)
+        p2, q2 = features.vector_to_pose(v)
+        np.testing.assert_allclose(p2, pos, atol=1e-6)
+        np.testing.assert_allclose(same_rotation(q2, quat), 1.0, atol=1e-6)
+    # contact: the push direction goes into the target frame and back
+    _, target_q = random_poses(50, seed=3)
+    push = np.random.default_rng(4).normal(size=(50, 3))
+    push /= np.linalg.norm(push, axis=-1, keepdims=True)
+    rec = np.concatenate([values, push, np.full((50, 1), 0.1)], -1)
+    v = features.encode_values(SlotKind.CONTACT, rec, target_q)
+    assert v.shape == (50, 12)
+    p2, q2, d = features.decode_contact(v)
+    np.testing.assert_allclose(p2, pos, atol=1e-6)
+    np.testing.assert_allclose(same_rotation(q2, quat), 1.0, atol=1e-6)
+    world = np.einsum("nij,nj->ni", features.quat_to_matrix(target_q), d)
+    np.testing.assert_allclose(world, push, atol=1e-6)
+
+
+def test_feature_spec_is_versioned():
+    spec = FeatureSpec()
+    d = spec.to_dict()
+    assert FeatureSpec.from_dict(d) == spec
+    assert d["context_dim"] == {"grasp": 24, "placement": 58, "contact": 82}
+    with pytest.raises(CheckpointError):
+        FeatureSpec.from_dict({**d, "version": 99})
+    with pytest.raises(CheckpointError):
+        FeatureSpec.from_dict({**d, "context_dim": {"grasp": 1}})
+    with pytest.raises(CheckpointError):
+        FeatureSpec.from_dict({"name": "other"})
+
+
+@pytest.fixture(scope="module")
+def hook():
+    return envs.make("hook", "l_stick", seed=0)
+
+
+def stick_states(problem, b: int, seed: int) -> State:
+    """``b`` states with the L-stick moved by up to +-4 cm and turned by up to +-15 deg."""
+    scene = problem.scene
+    rng = np.random.default_rng(seed)
+    qpos = np.repeat(np.asarray(problem.state.qpos)[None], b, 0)
+    adr = scene.object_qpos_adr[scene.object_index("l_stick")]
+    qpos[:, adr:adr + 2] += rng.uniform(-0.04, 0.04, (b, 2))
+    yaw = Rotation.from_euler("z", rng.uniform(-0.26, 0.26, (b, 1)))
+    q0 = qpos[0, adr + 3:adr + 7]
+    q = (yaw * Rotation.from_quat([q0[1], q0[2], q0[3], q0[0]])).as_quat()
+    qpos[:, adr + 3:adr + 7] = q[:, [3, 0, 1, 2]]
+    return State(qpos, np.zeros((b, scene.nv)))
+
+
+def test_features_are_deterministic_and_sized(hook):
+    scene = hook.scene
+    states = stick_states(hook, 3, seed=0)
+    roles = {"object": "l_stick", "support": "table", "tool": "l_stick", "target": "target"}
+    for kind in ("grasp", "placement", "contact"):
+        a = features.context(kind, scene, roles, states.qpos)
+        b = features.context(kind, scene, roles, states.qpos)
+        assert a.shape == (3, features.context_dim(kind)) and a.dtype == np.float32
+        np.testing.assert_array_equal(a, b)
+        assert np.all(np.isfinite(a))
+    # the gripper as the tool has its own shape row
+    g = features.context("contact", scene, {**roles, "tool": "gripper"}, states.qpos)
+    assert not np.allclose(g[:, :features.SHAPE_DIM], a[:, :features.SHAPE_DIM])
+    with pytest.raises(UnknownNameError):
+        features.context("grasp", scene, {"tool": "l_stick"}, states.qpos)
+
+
+@pytest.fixture(scope="module")
+def fitted(hook):
+    """An MDN fitted on the generic sampler's valid L-stick grasps at the handle's free end."""
+    scene = hook.scene
+    states = stick_states(hook, 32, seed=1)
+    s = GraspSampler(n=512)(jax.random.PRNGKey(0), scene, {"object": "l_stick"}, states)
+    valid = np.asarray(s.valid)
+    pos = np.asarray(s.params.tcp.pos)
+    keep = valid & (pos[..., 0] < END_X)
+    b, i = np.nonzero(keep)
+    values = np.concatenate([pos[b, i], np.asarray(s.params.tcp.quat)[b, i]], -1)
+    ctx, vec = training_pairs(SamplerKind.GRASP, scene, {"object": "l_stick"},
+                              states.qpos[b], values)
+    assert len(vec) >= 100, f"only {len(vec)} synthetic successes"
+    generic_share = float(keep.sum() / valid.sum())
+    cfg = mdn.MDNConfig(ctx.shape[1], vec.shape[1], components=4, hidden=(32, 32))
+    model = training.fit(ctx, vec, cfg, training.TrainConfig(epochs=30, batch_size=32,
+                                                             patience=30))
+    return model, generic_share
+
+
+def test_learned_grasps_concentrate_where_the_successes_were(hook, fitted):
+    model, generic_share = fitted
+    sampler = LearnedSampler(SlotKind.GRASP, model, name="G-learned", n=64)
+    assert isinstance(sampler, Sampler) and sampler.kind is SamplerKind.GRASP
+    assert sampler.roles == ("object",)
+    states = stick_states(hook, 4, seed=7)  # unseen stick poses
+    counter = SampleCounter()
+    s = counter.draw(sampler, jax.random.PRNGKey(3), hook.scene, {"object": "l_stick"}, states)
+    assert s.valid.shape == (4, 64)
+    assert all(leaf.shape[:2] == (4, 64) for leaf in jax.tree_util.tree_leaves(s.params))
+    assert s.params.tcp.quat.shape == (4, 64, 4) and s.params.width.shape == (4, 64)
+    valid = np.asarray(s.valid)
+    assert valid.mean() >= 0.5, f"only {valid.mean():.0%} of the learned grasps are valid"
+    x = np.asarray(s.params.tcp.pos)[..., 0][valid]
+    share = float(np.mean(x < END_X + 0.02))
+    assert share >= 0.9 and share > generic_share + 0.4, (share, generic_share)
+    assert counter.as_dict()["G-learned"]["candidates"] == 4 * 64
+    # the widths are the handle's (24 mm) where the fingers close on it
+    w = np.asarray(s.params.width)[valid]
+    assert np.median(np.abs(w - 0.024)) < 0.004
+
+
+def test_the_planner_accepts_a_learned_sampler(hook, fitted):
+    from mjx_tamp.actions import Proposer
+    from mjx_tamp.robot.collision import collision_scene
+    from mjx_tamp.symbolic import basis_schemas, ground_op
+
+    model, _ = fitted
+    sampler = LearnedSampler(SamplerKind.GRASP, model, n=8)
+    scene = hook.scene
+    op = ground_op(basis_schemas()["grasp"], ("l_stick",))
+    states = stick_states(hook, 4, seed=9)
+    prop = Proposer(scene, collision_scene(scene)).propose(
+        jax.random.PRNGKey(0), op, states, {SlotKind.GRASP: sampler}, SampleCounter(), 8)
+    assert prop.call is not None and prop.call.batch >= 1, prop.stats
+    assert prop.values["grasp"].shape[1] == 7
+    assert np.all(prop.values["grasp"][:, 0] < END_X + 0.03)
+
+
+def test_decoders_accept_what_the_generic_samplers_find(hook):
+    """Generic candidates, encoded as parameter vectors and decoded by the learned path, are
+    still valid (the learned checks are the generic ones) and keep their poses."""
+    scene = hook.scene
+    states = stick_states(hook, 2, seed=3)
+    qpos = np.asarray(states.qpos)
+    key = jax.random.PRNGKey(5)
+    g = GraspSampler(n=128)(key, scene, {"object": "l_stick"}, states)
+    v = np.asarray(g.valid)
+    vec = features.pose_to_vector(np.asarray(g.params.tcp.pos).reshape(-1, 3),
+                                  np.asarray(g.params.tcp.quat).reshape(-1, 4)).reshape(2, 128, 9)
+    d = decode_grasps(scene, "l_stick", qpos, vec)
+    agree = np.asarray(d.valid)[v]
+    assert v.sum() > 10 and agree.mean() >= 0.9, agree.mean()
+    np.testing.assert_allclose(np.asarray(d.params.width)[v][agree],
+                               np.asarray(g.params.width)[v][agree], atol=3e-3)
+
+    p = PlacementSampler(n=128)(key, scene, {"object": "target", "support": "table"}, states)
+    v = np.asarray(p.valid)
+    vec = features.pose_to_vector(np.asarray(p.params.pose.pos).reshape(-1, 3),
+                                  np.asarray(p.params.pose.quat).reshape(-1, 4)).reshape(2, 128, 9)
+    d = decode_placements(scene, "target", "table", qpos, vec)
+    assert v.sum() > 10 and np.asarray(d.valid)[v].mean() >= 0.9
+    np.testing.assert_allclose(np.asarray(d.params.world.pos)[v], np.asarray(p.params.world.pos)[v],
+                               atol=2e-3)
+
+    edge = envs.make("edge", "document", seed=0)
+    es = State(np.repeat(np.asarray(edge.state.qpos)[None], 2, 0), np.zeros((2, edge.scene.nv)))
+    c = ContactSampler(n=256)(key, edge.scene, {"target": "document", "support": "table"}, es)
+    v = np.asarray(c.valid)
+    vec = features.encode_contact(np.asarray(c.params.pose.pos).reshape(-1, 3),
+                                  np.asarray(c.params.pose.quat).reshape(-1, 4),
+                                  -np.asarray(c.params.n2).reshape(-1, 3)).reshape(2, 256, 12)
+    d = decode_contacts(edge.scene, "gripper", "document", "table", np.asarray(es.qpos), vec)
+    assert v.sum() > 10 and np.asarray(d.valid)[v].mean() >= 0.9
+    np.testing.assert_allclose(np.asarray(d.params.n2_world)[v], np.asarray(c.params.n2_world)[v],
+                               atol=1e-4)
+
+
+@pytest.mark.parametrize("kind", [SlotKind.PLACEMENT, SlotKind.CONTACT])
+def test_learned_placements_and_pushes_follow_the_protocol(kind):
+    """Models fitted (briefly) on recorded generic values of P (the document onto the table)
+    and C (the gripper pushing the document) sample SurfaceParams with the planner's fields."""
+    edge = envs.make("edge", "document", seed=0)
+    scene = edge.scene
+    qpos = np.repeat(np.asarray(edge.state.qpos)[None], 4, 0)
+    states = State(qpos, np.zeros((4, scene.nv)))
+    key = jax.random.PRNGKey(2)
+    if kind is SlotKind.PLACEMENT:
+        roles = {"object": "document", "support": "table"}
+        s = PlacementSampler(n=128)(key, scene, roles, states)
+        rec = np.concatenate([np.asarray(s.params.pose.pos), np.asarray(s.params.pose.quat)], -1)
+    else:
+        roles = {"tool": "gripper", "target": "document", "support": "table"}
+        s = ContactSampler(n=128)(key, scene, roles, states)
+        rec = np.concatenate([np.asarray(s.params.pose.pos), np.asarray(s.params.pose.quat),
+                              -np.asarray(s.params.n2_world), np.full((4, 128, 1), 0.1)], -1)
+    b, i = np.nonzero(np.asarray(s.valid))
+    ctx, vec = training_pairs(kind, scene, roles, qpos[b], rec[b, i])
+    assert ctx.shape == (len(b), features.context_dim(kind))
+    assert vec.shape == (len(b), features.param_dim(kind))
+    cfg = mdn.MDNConfig(ctx.shape[1], vec.shape[1], components=2, hidden=(16,))
+    model = training.fit(ctx, vec, cfg, training.TrainConfig(epochs=5, batch_size=32))
+    sampler = LearnedSampler(kind, model, n=16, roles=tuple(features.ROLES[kind.value]))
+    out = sampler(jax.random.PRNGKey(4), scene, roles, states)
+    assert out.valid.shape == (4, 16) and out.params.world.pos.shape == (4, 16, 3)
+    assert out.params.n2_world.shape == (4, 16, 3) and out.params.pose.quat.shape == (4, 16, 4)
+    assert np.asarray(out.valid).any()
+    v = np.asarray(out.valid)
+    n2w = np.asarray(out.params.n2_world)[v]
+    if kind is SlotKind.PLACEMENT:
+        assert np.all(n2w[:, 2] > 0.9)
+    else:
+        assert np.all(np.abs(n2w[:, 2]) <= np.sin(np.deg2rad(10.0)) + 1e-6)
+        # no tool bound: the gripper pushes
+        alone = sampler(jax.random.PRNGKey(4), scene, {"target": "document", "support": "table"},
+                        states)
+        np.testing.assert_array_equal(np.asarray(alone.valid), v)
+
+
+def test_mismatched_models_are_refused(fitted):
+    model, _ = fitted
+    with pytest.raises(ConfigError):
+        LearnedSampler(SamplerKind.PLACEMENT, model)
+    with pytest.raises(ConfigError):
+        LearnedSampler(SamplerKind.GRASP, model, roles=("a", "b"))
+    with pytest.raises(UnknownNameError):
+        LearnedSampler(SamplerKind.PUSH, model)
