@@ -42,7 +42,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    """Renders the initial scene of every environment (default objects) to PNGs under --out."""
+    """The README's main job: every environment's initial scene as a PNG, then one full solve
+    (plan, native replay, GIF) of ``--env``."""
     import envs
     from mjx_tamp.render import render_png
 
@@ -59,7 +60,53 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         print(f"{name:<15} {problem.variant:<12} goal {' '.join(record[-1]['goal'])}  -> {path}")
     (out / "demo.json").write_text(json.dumps(record, indent=2))
     print(f"wrote {len(record)} scenes and {out / 'demo.json'}")
-    return 0
+    if args.env == "none":
+        return 0
+    solve = build_parser().parse_args(["solve", args.env, "--seed", str(args.seed),
+                                       "--particles", "32", "--backend", args.backend,
+                                       "--out", str(out / args.env)])
+    return _cmd_solve(solve)
+
+
+def _cmd_solve(args: argparse.Namespace) -> int:
+    import envs
+    from envs.macros import reference_macro
+    from mjx_tamp.planner import PlannerConfig
+    from mjx_tamp.solve import solve_and_record
+
+    problem = envs.make(args.env, args.obj, args.seed)
+    macros = [reference_macro(args.env)] if args.mode == "macro" else []
+    samplers = None
+    config = PlannerConfig(particles=args.particles, budget=args.budget, backend=args.backend,
+                           seed=args.seed, rounds=args.rounds)
+    if args.sampler == "learned":
+        from learn.train import default_checkpoint, load_mechanism
+
+        if args.mode != "macro":
+            raise MjxTampError("--sampler learned needs --mode macro: the learned samplers "
+                               "belong to the mechanism's macro")
+        macro, samplers = load_mechanism(args.checkpoint or default_checkpoint(args.env),
+                                         args.env, config.candidates)
+        macros = [macro]
+    out = Path(args.out or Path("out") / f"{args.env}_{problem.variant}_s{args.seed}")
+    print(f"solving {args.env} (object {problem.variant}, seed {args.seed}), goal "
+          f"{' '.join(sorted(str(a) for a in problem.goal))}; {args.mode} operators, "
+          f"{args.sampler} samplers, backend {args.backend}")
+    t0 = time.perf_counter()
+    result, replay, record = solve_and_record(
+        problem.scene, problem.state, problem.goal, macros, config, out, samplers=samplers,
+        meta={"env": args.env, "obj": problem.variant, "seed": args.seed, "mode": args.mode,
+              "sampler": args.sampler},
+        progress=lambda line: print(f"  [{time.perf_counter() - t0:6.1f}s] {line}", flush=True))
+    if not result.success:
+        print(f"no plan: {result.message}; wrote {out / 'plan.json'}")
+        return 1
+    ok = record["validation"]["goal_reached"]
+    print(f"plan: {' -> '.join(result.skeleton)} ({len(result.steps)} basis steps), "
+          f"{result.rolled_out} samples rolled out, {result.wall_s:.1f} s")
+    print(f"native replay {'reaches' if ok else 'DOES NOT reach'} the goal; wrote "
+          f"{out / 'plan.json'}, {out / 'plan.gif'}, {out / 'plan.png'}")
+    return 0 if ok else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -76,9 +123,31 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--width", type=int, default=640)
     r.add_argument("--height", type=int, default=480)
     r.set_defaults(func=_cmd_render)
+    s = sub.add_parser("solve", help="plan for an environment instance, replay, write a GIF")
+    s.add_argument("env")
+    s.add_argument("--obj", default=None)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--mode", choices=("macro", "basis"), default="macro",
+                   help="plan with the environment's mechanism macro or basis operators only")
+    s.add_argument("--sampler", choices=("generic", "learned"), default="generic")
+    s.add_argument("--checkpoint", default=None,
+                   help="learned-sampler checkpoint directory (default: the shipped one)")
+    s.add_argument("--backend", choices=("auto", "mjx", "mujoco"), default="auto")
+    s.add_argument("--particles", type=int, default=64)
+    s.add_argument("--rounds", type=int, default=6)
+    s.add_argument("--budget", type=int, default=20_000, help="rolled-out samples")
+    s.add_argument("--out", default=None)
+    s.set_defaults(func=_cmd_solve)
+    lrn = sub.add_parser("learn", help="demonstration -> mechanism -> self-play -> samplers")
+    lrn.add_argument("mechanism")
+    lrn.add_argument("rest", nargs=argparse.REMAINDER, help="options of python -m learn.train")
+    lrn.set_defaults(func=lambda a: __import__("learn.train", fromlist=["main"]).main(
+        ["--mechanism", a.mechanism, *a.rest]))
     d = sub.add_parser("demo", help="the README's main job")
     d.add_argument("--out", default="out")
     d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--env", default="slope_blocker", help="environment to solve ('none': skip)")
+    d.add_argument("--backend", choices=("auto", "mjx", "mujoco"), default="auto")
     d.set_defaults(func=_cmd_demo)
     return p
 

@@ -38,7 +38,7 @@ def test_bad_input_is_a_clear_error(argv, message, capsys):
 
 
 def test_demo_writes_one_png_per_environment(tmp_path):
-    assert main(["demo", "--out", str(tmp_path)]) == 0
+    assert main(["demo", "--out", str(tmp_path), "--env", "none"]) == 0
     record = json.loads((tmp_path / "demo.json").read_text())
     assert [r["env"] for r in record] == list(envs.ALL)
     for name in envs.ALL:

@@ -144,8 +144,7 @@ def ground(schema: Schema, objects: Mapping[ObjType, Iterable[str]]) -> list[Gro
         pools.append(tuple(objects[t]))
     # Different parameters name different objects, except that two supports may coincide
     # (a tool put back on the table its target stands on).
-    keyed = [a if t is not ObjType.SUPPORT else None for a, (_, t) in zip(range(len(pools)),
-                                                                           schema.params)]
+    keyed = [i if t is not ObjType.SUPPORT else None for i, (_, t) in enumerate(schema.params)]
     out = []
     for args in itertools.product(*pools):
         firm = [a for a, k in zip(args, keyed, strict=True) if k is not None]

@@ -1,0 +1,163 @@
+"""Planning benchmark: success rate, samples and wall time to the first solution.
+
+Per environment and object, over seeds: (a) basis operators only and (b) with the environment's
+reference macro, both with generic samplers and the batched planner; beside them the sequential
+baseline (Algorithm 2 as the seed writes it: one sample per operator at a time, native MuJoCo,
+same samplers and budget, skeletons retried in turn until the budget is spent) on the same
+instances. Writes ``benchmarks/results/planning.json``, a table, and a stacked bar PNG of the
+samples each sampler drew (like the seed's Fig. 9).
+
+    python benchmarks/planning.py --quick      # a few minutes: 1 object per env, 2 seeds
+    python benchmarks/planning.py              # every object, 20 seeds (hours on 2 cores)
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+import envs
+from envs.macros import reference_macro
+from mjx_tamp.planner import Planner, PlannerConfig
+from mjx_tamp.sim.cache import enable_compilation_cache
+from mjx_tamp.symbolic import (
+    abstract,
+    basis_schemas,
+    ground_all,
+    object_types,
+    skeletons,
+    symbolic_state,
+)
+
+RESULTS = Path(__file__).parent / "results"
+
+
+def batched(problem, mode: str, cfg: PlannerConfig) -> dict:
+    macros = [reference_macro(problem.env)] if mode == "macro" else []
+    t0 = time.perf_counter()
+    r = Planner(problem.scene, cfg).solve(problem.state, problem.goal, macros)
+    return {"success": r.success, "samples": r.rolled_out, "wall_s": time.perf_counter() - t0,
+            "drawn": {k: v["candidates"] for k, v in r.sampler_counts.items()},
+            "skeletons": len(r.skeletons_tried)}
+
+
+def sequential(problem, mode: str, cfg: PlannerConfig, max_skeletons: int = 8) -> dict:
+    """Algorithm 2: one sample per operator; a failed operator restarts the next skeleton."""
+    macros = [reference_macro(problem.env)] if mode == "macro" else []
+    one = dataclasses.replace(cfg, particles=1, candidates=1, rounds=1)
+    planner = Planner(problem.scene, one)
+    basis = basis_schemas()
+    ops = ground_all(list(basis.values()) + [m.to_schema(basis) for m in macros],
+                     object_types(problem.scene))
+    init = symbolic_state(abstract(problem.scene, problem.state)[0])
+    skels = []
+    for s in skeletons(init, problem.goal, ops, cfg.max_skeleton_length):
+        skels.append(s)
+        if len(skels) >= max_skeletons:
+            break
+    t0 = time.perf_counter()
+    used, attempt = 0, 0
+    while skels and used < cfg.budget and time.perf_counter() - t0 < cfg.time_limit_s:
+        planner.config = dataclasses.replace(one, seed=cfg.seed + attempt)
+        r = planner.solve_skeleton(problem.state, problem.goal, skels[attempt % len(skels)],
+                                   macros)
+        used += r.rolled_out
+        attempt += 1
+        if r.success:
+            return {"success": True, "samples": used, "wall_s": time.perf_counter() - t0}
+    return {"success": False, "samples": used, "wall_s": time.perf_counter() - t0}
+
+
+def summarise(rows: list[dict]) -> dict:
+    ok = [r for r in rows if r["success"]]
+    samples = [r["samples"] for r in ok]
+    walls = [r["wall_s"] for r in ok]
+    return {"success_rate": len(ok) / len(rows), "n_seeds": len(rows),
+            "median_samples": statistics.median(samples) if ok else None,
+            "p90_samples": float(np.percentile(samples, 90)) if ok else None,
+            "median_wall_s": statistics.median(walls) if ok else None}
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = [f"{r['env']}\n{r['obj']}\n{r['mode']}" for r in rows]
+    names = sorted({k for r in rows for k in r["drawn_median"]})
+    fig, ax = plt.subplots(figsize=(max(6, 1.1 * len(rows)), 4))
+    bottom = np.zeros(len(rows))
+    for n in names:
+        v = np.array([r["drawn_median"].get(n, 0) for r in rows], float)
+        ax.bar(labels, v, bottom=bottom, label=f"sampler {n}")
+        bottom += v
+    ax.set_ylabel("candidates drawn (median over solved seeds)")
+    ax.set_title("Samples drawn per sampler to the first solution")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--quick", action="store_true")
+    p.add_argument("--envs", nargs="*", default=list(envs.ALL))
+    p.add_argument("--seeds", type=int, default=None)
+    p.add_argument("--modes", nargs="*", default=["basis", "macro"])
+    p.add_argument("--sequential", action="store_true", help="also run the sequential baseline")
+    p.add_argument("--budget", type=int, default=20_000)
+    args = p.parse_args(argv)
+    enable_compilation_cache()
+    n_seeds = args.seeds or (2 if args.quick else 20)
+    cfg = PlannerConfig(particles=32, candidates=8, rounds=6, budget=args.budget,
+                        backend="mujoco", max_skeletons=8,
+                        time_limit_s=300.0 if args.quick else 1200.0)
+    rows = []
+    for env in args.envs:
+        objs = envs.variants(env)[:1] if args.quick else envs.variants(env)
+        for obj in objs:
+            for mode in args.modes:
+                runs, seq = [], []
+                for seed in range(n_seeds):
+                    problem = envs.make(env, obj, seed)
+                    runs.append(batched(problem, mode, dataclasses.replace(cfg, seed=seed)))
+                    if args.sequential:
+                        seq.append(sequential(problem, mode, dataclasses.replace(cfg, seed=seed)))
+                row = {"env": env, "obj": obj, "mode": mode, **summarise(runs),
+                       "drawn_median": {k: statistics.median([r["drawn"].get(k, 0)
+                                                              for r in runs if r["success"]])
+                                        for k in {k for r in runs for k in r["drawn"]}}
+                       if any(r["success"] for r in runs) else {},
+                       "runs": runs}
+                if seq:
+                    row["sequential"] = summarise(seq)
+                    row["sequential_runs"] = seq
+                rows.append(row)
+                print(json.dumps({k: v for k, v in row.items() if "runs" not in k}), flush=True)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    header = {"machine": platform.platform(), "processor": platform.processor(),
+              "date": time.strftime("%Y-%m-%d"), "quick": args.quick,
+              "config": {k: v for k, v in vars(cfg).items() if k != "motion"}}
+    (RESULTS / "planning.json").write_text(json.dumps([{"header": header}] + rows, indent=1))
+    plot(rows, RESULTS / "planning_samplers.png")
+    print(f"\n{'env':<15}{'obj':<13}{'mode':<7}{'success':>8}{'med samples':>12}"
+          f"{'p90':>8}{'med wall s':>11}{'seq wall s':>11}")
+    for r in rows:
+        seq = r.get("sequential", {})
+        print(f"{r['env']:<15}{r['obj']:<13}{r['mode']:<7}{r['success_rate']:>8.2f}"
+              f"{r['median_samples'] or '-':>12}{r['p90_samples'] or '-':>8}"
+              f"{(round(r['median_wall_s'], 1) if r['median_wall_s'] else '-'):>11}"
+              f"{(round(seq['median_wall_s'], 1) if seq.get('median_wall_s') else '-'):>11}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,273 @@
+"""From sampled slot values to executable operator batches (the "cheap checks" stage).
+
+For one ground basis operator and a batch of particle states, :func:`propose` draws candidates
+from the operator's slot samplers (generic or learned: anything satisfying the Sampler protocol),
+turns them into TCP poses, solves IK for every configuration the operator needs, checks the
+free-motion path to its first configuration for arm collisions, and returns the surviving
+candidates as one :class:`~mjx_tamp.sim.operators.OperatorCall` ready for the rollout backend,
+with the index of the particle each came from and what it cost.
+
+Poses: ``g`` is the TCP pose in the grasped object's frame; approach is the TCP's +z axis.
+- grasp(o): pre-grasp backs off ``Motion.approach`` along -z of the grasp TCP; lift raises the
+  TCP by ``Motion.lift`` in the world.
+- place(o, s): the object's placement pose (from P) raised by ``Motion.release_gap``; the TCP
+  there is that pose composed with the current ``g``; pre-place is ``Motion.lift`` above it; the
+  retreat backs off ``Motion.approach`` along -z.
+- move-with-contact(t, x, s) / push(x, s): the contact pose of the tool (or TCP) from C; the
+  pre-contact TCP backs off ``Motion.backoff`` against the push direction, then a straight push
+  of ``backoff + d``, d ~ U[0.05, 0.25] m, through IK waypoints.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_tamp.geometry import Pose
+from mjx_tamp.robot import ik, panda
+from mjx_tamp.robot.collision import CollisionChecker
+from mjx_tamp.robot.control import CLOSED
+from mjx_tamp.robot.ik import IKConfig
+from mjx_tamp.samplers.base import SampleCounter, Sampler
+from mjx_tamp.samplers.trajectory import PushConfig, sample_push
+from mjx_tamp.sim import operators
+from mjx_tamp.sim.scene import GRIPPER, Scene
+from mjx_tamp.sim.state import State
+from mjx_tamp.symbolic.operators import GroundOp, OpKind, SlotKind
+
+
+@dataclasses.dataclass(frozen=True)
+class Motion:
+    """Offsets (m) of the approach, lift, release and push back-off motions, and path settings."""
+
+    approach: float = 0.08
+    lift: float = 0.10
+    release_gap: float = 0.01
+    backoff: float = 0.03
+    path_waypoints: int = 8
+    path_resolution: float = 0.05  # rad of the largest joint change between collision checks
+    push: PushConfig = PushConfig()
+    ik: IKConfig = IKConfig()
+    # configurations near one already solved (pre-grasp, lift, retreat) start from it
+    follow_ik: IKConfig = IKConfig(restarts=2, iterations=30)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Proposal:
+    """Candidates of one operator that passed the cheap checks.
+
+    ``call`` holds M samples; ``parent`` (M,) the particle each came from; ``stats`` counts
+    drawn / rejected-by-sampler / rejected-by-IK / rejected-by-path candidates; ``values`` the
+    sampled slot values (M, ...) per slot kind, for learning and the plan record.
+    """
+
+    call: operators.OperatorCall | None
+    parent: np.ndarray
+    values: dict[str, np.ndarray]
+    stats: dict[str, int]
+
+
+def roles_of(op: GroundOp) -> dict[str, str]:
+    """The sampler role names bound by a ground basis operator."""
+    b = op.binding
+    name = op.schema.name
+    if name == "grasp":
+        return {"object": b["?o"]}
+    if name == "place":
+        return {"object": b["?o"], "support": b["?s"]}
+    if name == "move-with-contact":
+        return {"tool": b["?tool"], "target": b["?target"], "support": b["?support"]}
+    if name == "push":
+        return {"tool": GRIPPER, "target": b["?target"], "support": b["?support"]}
+    raise ValueError(f"no samplers for operator {name}")
+
+
+def _flat(tree, idx):
+    return jax.tree_util.tree_map(lambda x: np.asarray(x).reshape((-1,) + x.shape[2:])[idx], tree)
+
+
+def _pose_np(p: Pose) -> Pose:
+    return Pose(jnp.asarray(p.pos, jnp.float32), jnp.asarray(p.quat, jnp.float32))
+
+
+def _offset(p: Pose, local: np.ndarray | None = None, world: np.ndarray | None = None) -> Pose:
+    """``p`` moved by ``local`` (in its own frame) and then ``world`` (in the world)."""
+    pos = p.pos
+    if local is not None:
+        pos = pos + p.rotate(jnp.broadcast_to(jnp.asarray(local, jnp.float32), pos.shape))
+    if world is not None:
+        pos = pos + jnp.asarray(world, jnp.float32)
+    return Pose(pos, p.quat)
+
+
+class Proposer:
+    """Builds proposals for one scene; holds the collision checker and compiled IK shapes."""
+
+    def __init__(self, scene: Scene, checker_scene: Scene, motion: Motion = Motion()):
+        self.scene = scene
+        self.motion = motion
+        self._arm_scene = checker_scene
+        self._checkers: dict[tuple[str, ...], CollisionChecker] = {}
+
+    def _checker(self, allowed: tuple[str, ...]) -> CollisionChecker:
+        from mjx_tamp.robot.collision import make_checker
+
+        if allowed not in self._checkers:
+            self._checkers[allowed] = make_checker(self.scene, self.scene.initial_qpos(),
+                                                   allowed, self._arm_scene)
+        return self._checkers[allowed]
+
+    def _ik(self, key, target: Pose, seed: np.ndarray, follow: bool = False
+            ) -> tuple[np.ndarray, np.ndarray]:
+        cfg = self.motion.follow_ik if follow else self.motion.ik
+        res = ik.solve_ik(key, _pose_np(target), seed, cfg, self.scene.spec.robot_base)
+        q = np.clip(np.asarray(res.q, np.float64), *panda.JOINT_LIMITS.T)
+        return q, np.asarray(res.ok)
+
+    def _paths(self, qpos: np.ndarray, q0: np.ndarray, q1: np.ndarray,
+               allowed: tuple[str, ...], fingers: float | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Straight joint paths (M, W, 7) from q0 to q1 and whether each is collision-free
+        (with the fingers at ``fingers`` when the program commands them so from the start)."""
+        checker = self._checker(allowed)
+        if fingers is not None:
+            qpos = qpos.copy()
+            qpos[:, self.scene.finger_qpos_adr] = fingers
+        w = self.motion.path_waypoints
+        paths = np.linspace(q0, q1, w, axis=1)
+        ok = np.zeros(len(q0), bool)
+        for i in range(len(q0)):
+            checker.qpos[:] = qpos[i]
+            ok[i] = checker.path_free(paths[i], self.motion.path_resolution)
+        return paths, ok
+
+    def propose(self, key: jax.Array, op: GroundOp, states: State,
+                samplers: Mapping[SlotKind, Sampler], counter: SampleCounter,
+                max_out: int) -> Proposal:
+        """Up to ``max_out`` candidates for ``op`` from the particles ``states`` (N,)."""
+        name = op.schema.name
+        roles = roles_of(op)
+        sampler = samplers[slot_of(op)]
+        k_s, k_ik, k_push = jax.random.split(key, 3)
+        samples = counter.draw(sampler, k_s, self.scene, roles, states)
+        valid = np.asarray(samples.valid)
+        n_states, n_cand = valid.shape
+        stats = {"drawn": int(valid.size), "sampler_rejected": int((~valid).sum()),
+                 "ik_rejected": 0, "path_rejected": 0}
+        flat = np.flatnonzero(valid.reshape(-1))
+        width = min(4 * max_out, valid.size)
+        if len(flat) > width:  # IK and path checks only for as many as could be used
+            seed = int(jax.random.randint(k_s, (), 0, 2**30))
+            flat = np.sort(np.random.default_rng(seed).choice(flat, width, replace=False))
+        if len(flat) == 0:
+            return Proposal(None, flat, {}, stats)
+        # Padded to a fixed width so every array op below keeps one shape (one compile).
+        real = np.arange(width) < len(flat)
+        flat = np.resize(flat, width)
+        parent = flat // n_cand
+        qpos = np.asarray(states.qpos)[parent]
+        qvel = np.asarray(states.qvel)[parent]
+        # simulated joints can sit a hair beyond their (soft) limits
+        q_now = np.clip(qpos[:, self.scene.arm_qpos_adr], *panda.JOINT_LIMITS.T)
+        params = _flat(samples.params, flat)
+        build = {"grasp": self._grasp, "place": self._place,
+                 "move-with-contact": self._contact, "push": self._contact}[name]
+        call_args, ok, values, allowed = build(k_ik, k_push, op, roles, params, qpos,
+                                                      q_now)
+        ok = ok & real
+        stats["ik_rejected"] = int((real & ~ok).sum())
+        keep = np.flatnonzero(ok)
+        if len(keep) == 0:
+            return Proposal(None, parent[:0], {}, stats)
+        paths, free = self._paths(qpos[keep], q_now[keep], call_args["first"][keep], allowed,
+                                  call_args.get("fingers"))
+        stats["path_rejected"] = int((~free).sum())
+        keep = keep[free][:max_out]
+        paths = paths[free][:max_out]
+        if len(keep) == 0:
+            return Proposal(None, parent[:0], {}, stats)
+        start = State(qpos[keep], qvel[keep])
+        call = call_args["make"](start, paths, keep)
+        return Proposal(call, parent[keep], {k: v[keep] for k, v in values.items()}, stats)
+
+    # -- one builder per operator: (args for the call, ok mask, slot values, allowed bodies) --
+
+    def _grasp(self, k_ik, _k, op, roles, params, qpos, q_now):
+        obj = roles["object"]
+        g = Pose(jnp.asarray(params.tcp.pos), jnp.asarray(params.tcp.quat))
+        pos, quat = self.scene.object_pose(qpos, obj)
+        tcp = Pose(jnp.asarray(pos, jnp.float32), jnp.asarray(quat, jnp.float32)) @ g
+        m = self.motion
+        k1, k2, k3 = jax.random.split(k_ik, 3)
+        q_g, ok_g = self._ik(k1, tcp, q_now)
+        q_pre, ok_p = self._ik(k2, _offset(tcp, local=np.array([0, 0, -m.approach])), q_g, True)
+        q_lift, ok_l = self._ik(k3, _offset(tcp, world=np.array([0, 0, m.lift])), q_g, True)
+        ok = ok_g & ok_p & ok_l
+        values = {"grasp": np.concatenate([np.asarray(g.pos), np.asarray(g.quat)], -1)}
+
+        def make(start, paths, keep):
+            return operators.grasp(self.scene, start, obj, paths, q_g[keep], q_lift[keep])
+
+        return ({"first": q_pre, "make": make}, ok, values, (obj,))
+
+    def _held_grasp(self, qpos, q_now, obj) -> Pose:
+        """The TCP pose in ``obj``'s frame for each state (the current grasp)."""
+        tcp = ik.fk_pose(jnp.asarray(q_now, jnp.float32), self.scene.spec.robot_base)
+        pos, quat = self.scene.object_pose(qpos, obj)
+        return Pose(jnp.asarray(pos, jnp.float32), jnp.asarray(quat, jnp.float32)).inverse() @ tcp
+
+    def _place(self, k_ik, _k, op, roles, params, qpos, q_now):
+        obj = roles["object"]
+        m = self.motion
+        g = self._held_grasp(qpos, q_now, obj)
+        world = Pose(jnp.asarray(params.world.pos), jnp.asarray(params.world.quat))
+        tcp = _offset(world, world=np.array([0, 0, m.release_gap])) @ g
+        k1, k2, k3 = jax.random.split(k_ik, 3)
+        q_rel, ok_r = self._ik(k1, tcp, q_now)
+        q_pre, ok_p = self._ik(k2, _offset(tcp, world=np.array([0, 0, m.lift])), q_rel, True)
+        q_ret, ok_t = self._ik(k3, _offset(tcp, local=np.array([0, 0, -m.approach])), q_rel,
+                               True)
+        ok = ok_r & ok_p & ok_t
+        rel = np.concatenate([np.asarray(params.pose.pos), np.asarray(params.pose.quat)], -1)
+
+        def make(start, paths, keep):
+            path = np.concatenate([paths, q_rel[keep][:, None]], 1)
+            return operators.place(self.scene, start, obj, path, q_ret[keep])
+
+        return ({"first": q_pre, "make": make}, ok, {"placement": rel}, (obj,))
+
+    def _contact(self, k_ik, k_push, op, roles, params, qpos, q_now):
+        tool, target = roles["tool"], roles["target"]
+        m = self.motion
+        world = Pose(jnp.asarray(params.world.pos), jnp.asarray(params.world.quat))
+        direction = -np.asarray(params.n2_world, np.float64)
+        direction /= np.linalg.norm(direction, axis=-1, keepdims=True)
+        tcp = world if tool == GRIPPER else world @ self._held_grasp(qpos, q_now, tool)
+        pre = _offset(tcp, world=-m.backoff * direction)
+        q_pre, ok_p = self._ik(k_ik, pre, q_now)
+        lo, hi = m.push.distance
+        cfg = dataclasses.replace(m.push, distance=(lo + m.backoff, hi + m.backoff))
+        push, ok_push = sample_push(k_push, q_pre, _pose_np(pre), direction, cfg,
+                                    self.scene.spec.robot_base)
+        ok = ok_p & np.asarray(ok_push)
+        q_push = np.clip(np.asarray(push.q, np.float64), *panda.JOINT_LIMITS.T)
+        rel = np.concatenate([np.asarray(params.pose.pos), np.asarray(params.pose.quat),
+                              direction, np.asarray(push.distance)[:, None] - m.backoff], -1)
+        touch = (target,) if tool == GRIPPER else (tool, target)
+
+        def make(start, paths, keep):
+            return operators.push(self.scene, start, paths, q_push[keep], grip=CLOSED,
+                                  touch=touch)
+
+        allowed = (target,) if tool == GRIPPER else (tool,)
+        fingers = 0.0 if tool == GRIPPER else None  # the push closes the empty gripper first
+        return ({"first": q_pre, "make": make, "fingers": fingers}, ok, {"contact": rel}, allowed)
+
+
+def slot_of(op: GroundOp) -> SlotKind:
+    return SlotKind.GRASP if op.schema.kind is OpKind.GRASP else (
+        SlotKind.PLACEMENT if op.schema.kind is OpKind.PLACE else SlotKind.CONTACT)

@@ -1,0 +1,415 @@
+"""Bilevel search (Algorithm 2 of the seed), batched: skeletons x particle-based continuous search.
+
+The discrete level enumerates skeletons over basis operators and mechanism macros, shortest
+first (:func:`mjx_tamp.symbolic.skeletons`). For each skeleton, the continuous level keeps N
+particles (states). Per basis operator (a macro contributes its steps, with the samplers its
+steps name): the operator's samplers draw candidates for every particle, the cheap checks drop
+those without IK solutions or a collision-free approach (:mod:`mjx_tamp.actions`), the rest are
+simulated in one batched rollout, and the particles whose settled state shows the operator's
+effects (its add effects, the gripper state it predicts, a moved target for move-with-contact)
+go on, resampled back to N. The first particle whose final state satisfies the goal is the plan.
+
+Every sampler call, cheap-check rejection and rollout is counted per operator and sampler, and
+the search stops when the sample budget (rolled-out samples) or the time limit is spent.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import logging
+import time
+from collections.abc import Callable, Mapping, Sequence
+
+import jax
+import numpy as np
+
+from mjx_tamp.actions import Motion, Proposer, slot_of
+from mjx_tamp.errors import ConfigError, PlanningError, UnknownNameError
+from mjx_tamp.robot.control import Program
+from mjx_tamp.samplers.base import SampleCounter, Sampler
+from mjx_tamp.sim.scene import Scene
+from mjx_tamp.sim.state import State
+from mjx_tamp.symbolic import (
+    Atom,
+    GroundOp,
+    Macro,
+    OpKind,
+    Pred,
+    Schema,
+    SlotKind,
+    basis_schemas,
+    ground_all,
+    ground_op,
+    object_types,
+    skeletons,
+    symbolic_state,
+)
+
+_log = logging.getLogger(__name__)
+
+GENERIC = "generic"
+MOVED = 0.01
+"""move-with-contact must displace its target by at least this much (m) to count."""
+
+
+class Failure(enum.Enum):
+    NO_SKELETON = "no skeleton within the length bound reaches the goal"
+    BUDGET = "sample budget spent"
+    TIMEOUT = "time limit reached"
+    EXHAUSTED = "every skeleton failed in continuous search, and no sample passed the cheap checks"
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerConfig:
+    """``particles`` N; ``candidates`` drawn per particle per round; ``rounds`` per operator
+    before the skeleton is abandoned; ``budget`` rolled-out samples for the whole solve."""
+
+    particles: int = 64
+    candidates: int = 8
+    rounds: int = 6
+    budget: int = 20_000
+    time_limit_s: float = 1200.0
+    max_skeleton_length: int = 4
+    max_skeletons: int = 8
+    backend: str = "auto"
+    seed: int = 0
+    motion: Motion = Motion()
+    collect_all: bool = False  # self-play: keep rolling the last operator for more successes
+
+    def __post_init__(self):
+        for f in ("particles", "candidates", "rounds", "budget", "max_skeleton_length",
+                  "max_skeletons"):
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ConfigError(f"{f} must be a positive integer, got {v!r}")
+        if not self.time_limit_s > 0:
+            raise ConfigError(f"time_limit_s must be positive, got {self.time_limit_s}")
+
+
+@dataclasses.dataclass(frozen=True)
+class StepPlan:
+    """One executed basis operator of the plan: its program (unbatched) and slot values."""
+
+    op: str
+    schema: str
+    args: tuple[str, ...]
+    program: Program
+    values: dict[str, list[float]]
+    sampler: str
+    steps: int  # control steps the search's rollout simulated (motion and settling)
+
+
+@dataclasses.dataclass
+class OpStats:
+    """Accounting of one operator of one skeleton."""
+
+    op: str
+    sampler: str
+    rounds: int = 0
+    drawn: int = 0
+    sampler_rejected: int = 0
+    ik_rejected: int = 0
+    path_rejected: int = 0
+    rolled_out: int = 0
+    survived: int = 0
+    propose_s: float = 0.0
+    rollout_s: float = 0.0
+
+
+@dataclasses.dataclass
+class PlanResult:
+    success: bool
+    failure: Failure | None
+    message: str
+    skeleton: list[str]
+    steps: list[StepPlan]
+    end_state: State | None
+    accounting: list[list[OpStats]]  # per skeleton tried, per operator
+    skeletons_tried: list[list[str]]
+    sampler_counts: dict
+    rolled_out: int
+    wall_s: float
+    success_ids: list[int] = dataclasses.field(default_factory=list)
+
+    def to_json(self) -> dict:
+        return {
+            "success": self.success,
+            "failure": None if self.failure is None else self.failure.name,
+            "message": self.message,
+            "skeleton": self.skeleton,
+            "steps": [{"op": s.op, "schema": s.schema, "args": list(s.args),
+                       "sampler": s.sampler, "values": s.values, "steps": s.steps,
+                       "waypoints": np.asarray(s.program.q).round(5).tolist(),
+                       "times": np.asarray(s.program.t).round(4).tolist(),
+                       "grip": np.asarray(s.program.grip).round(4).tolist()}
+                      for s in self.steps],
+            "skeletons_tried": self.skeletons_tried,
+            "accounting": [[dataclasses.asdict(o) for o in sk] for sk in self.accounting],
+            "sampler_counts": self.sampler_counts,
+            "rolled_out": self.rolled_out,
+            "wall_s": round(self.wall_s, 3),
+        }
+
+
+def expand(op: GroundOp, macros: Mapping[str, Macro], basis: Mapping[str, Schema]
+           ) -> list[tuple[GroundOp, dict[SlotKind, str]]]:
+    """A ground operator as ground basis steps, each with its sampler names per slot."""
+    if op.schema.kind is not OpKind.MACRO:
+        return [(op, {})]
+    macro = macros[op.schema.name]
+    b = op.binding
+    out = []
+    for st in macro.steps:
+        args = tuple(b.get(a, a) for a in st.args)
+        out.append((ground_op(basis[st.schema], args), dict(st.samplers)))
+    return out
+
+
+def _effects_hold(op: GroundOp, before: frozenset[Atom], after: frozenset[Atom],
+                  q_before: np.ndarray, q_after: np.ndarray, scene: Scene) -> bool:
+    now = symbolic_state(after)
+    if not op.add <= now:
+        return False
+    expected = op.apply(symbolic_state(before))
+    grip = (Pred.HOLDING, Pred.HAND_EMPTY)
+    if {a for a in expected if a.pred in grip} != {a for a in now if a.pred in grip}:
+        return False
+    if op.schema.kind is OpKind.MOVE_WITH_CONTACT:
+        target = op.binding["?target"]
+        p0, _ = scene.object_pose(q_before, target)
+        p1, _ = scene.object_pose(q_after, target)
+        return bool(np.linalg.norm(p1 - p0) >= MOVED)
+    return True
+
+
+class Planner:
+    """Plans in one scene. ``samplers`` maps sampler names to Sampler objects; the generic
+    G, P and C are added under ``"generic"`` per slot kind unless given."""
+
+    def __init__(self, scene: Scene, config: PlannerConfig = PlannerConfig(),
+                 samplers: Mapping[str, Mapping[SlotKind, Sampler]] | None = None,
+                 rollout: Callable | None = None, recorder: Callable | None = None):
+        from mjx_tamp.robot.collision import collision_scene
+        from mjx_tamp.samplers import ContactSampler, GraspSampler, PlacementSampler
+        from mjx_tamp.sim.rollout import rollout as default_rollout
+
+        self.scene, self.config = scene, config
+        k = config.candidates
+        generic = {SlotKind.GRASP: GraspSampler(n=k), SlotKind.PLACEMENT: PlacementSampler(n=k),
+                   SlotKind.CONTACT: ContactSampler(n=k)}
+        self.samplers = {GENERIC: generic, **(samplers or {})}
+        self.proposer = Proposer(scene, collision_scene(scene), config.motion)
+        self._rollout = rollout or default_rollout
+        # recorder(step, op, slot, start_qpos (M, nq), values {slot: (M, ...)}, ok (M,), ids (M,))
+        # sees every rolled-out batch: the self-play data of learned samplers.
+        self._recorder = recorder
+        self._next_id = 0
+        self.basis = basis_schemas()
+
+    def _samplers_for(self, names: dict[SlotKind, str], slot: SlotKind) -> tuple[str, Sampler]:
+        name = names.get(slot, GENERIC)
+        if name not in self.samplers:
+            raise UnknownNameError("sampler", name, self.samplers)
+        table = self.samplers[name]
+        return name, (table[slot] if slot in table else self.samplers[GENERIC][slot])
+
+    def solve(self, init: State, goal: frozenset[Atom], macros: Sequence[Macro] = (),
+              progress: Callable[[str], None] | None = None) -> PlanResult:
+        """Searches for a plan from ``init`` (single state) to ``goal`` with the basis operators
+        and ``macros``."""
+        from mjx_tamp.symbolic import abstract
+
+        cfg = self.config
+        t0 = time.perf_counter()
+        init = State(np.asarray(init.qpos, np.float64).reshape(-1),
+                     np.asarray(init.qvel, np.float64).reshape(-1))
+        if init.qpos.shape != (self.scene.nq,):
+            raise PlanningError(f"the initial state must have qpos ({self.scene.nq},), got "
+                                f"{init.qpos.shape}")
+        atoms0 = abstract(self.scene, init)[0]
+        macro_map = {m.name: m for m in macros}
+        schemas = list(self.basis.values()) + [m.to_schema(self.basis) for m in macros]
+        ops = ground_all(schemas, object_types(self.scene))
+        counter = SampleCounter()
+        key = jax.random.PRNGKey(cfg.seed)
+        tried: list[list[str]] = []
+        accounting: list[list[OpStats]] = []
+        rolled = 0
+        failure = Failure.NO_SKELETON
+        # The first max_skeletons skeletons, shortest first, each searched in turn; when all
+        # have failed the round starts again with fresh samples until the budget is spent.
+        gen = skeletons(symbolic_state(atoms0), goal, ops, cfg.max_skeleton_length)
+        found: list = []
+        j = 0
+        while True:
+            if j < len(found):
+                skel = found[j]
+            elif len(found) < cfg.max_skeletons and (skel := next(gen, None)) is not None:
+                found.append(skel)
+            elif found:
+                j = 0
+                continue
+            else:
+                break
+            j += 1
+            names = [str(o) for o in skel]
+            tried.append(names)
+            if progress:
+                progress(f"skeleton {found.index(skel) + 1} (try {len(tried)}): "
+                         f"{' -> '.join(names)}")
+            key, sub = jax.random.split(key)
+            steps = [s for op in skel for s in expand(op, macro_map, self.basis)]
+            stats: list[OpStats] = []
+            accounting.append(stats)
+            out, rolled, why = self._continuous(sub, init, atoms0, goal, steps, counter, stats,
+                                                rolled, t0, progress)
+            if out is not None:
+                return PlanResult(True, None, "solved", names, out[0], out[1], accounting,
+                                  tried, counter.as_dict(), rolled, time.perf_counter() - t0,
+                                  out[2])
+            failure = Failure.EXHAUSTED
+            if why in (Failure.BUDGET, Failure.TIMEOUT):
+                failure = why
+                break
+            if rolled == 0 and len(tried) >= 4 * len(found):
+                break  # nothing survives even the cheap checks: more tries cannot help
+            if time.perf_counter() - t0 > cfg.time_limit_s:
+                failure = Failure.TIMEOUT
+                break
+        msg = failure.value
+        if tried and accounting and accounting[-1]:
+            last = accounting[-1][-1]
+            msg += f" (last: skeleton {len(tried)}, operator {last.op}: {last.survived} of " \
+                   f"{last.rolled_out} rolled out survived)"
+        return PlanResult(False, failure, msg, [], [], None, accounting, tried,
+                          counter.as_dict(), rolled, time.perf_counter() - t0)
+
+    def solve_skeleton(self, init: State, goal: frozenset[Atom], skeleton: Sequence[GroundOp],
+                       macros: Sequence[Macro] = (), progress: Callable[[str], None] | None = None
+                       ) -> PlanResult:
+        """Continuous search on one given skeleton (self-play runs a mechanism this way)."""
+        from mjx_tamp.symbolic import abstract
+
+        t0 = time.perf_counter()
+        init = State(np.asarray(init.qpos, np.float64).reshape(-1),
+                     np.asarray(init.qvel, np.float64).reshape(-1))
+        atoms0 = abstract(self.scene, init)[0]
+        macro_map = {m.name: m for m in macros}
+        steps = [s for op in skeleton for s in expand(op, macro_map, self.basis)]
+        counter, stats = SampleCounter(), []
+        out, rolled, why = self._continuous(jax.random.PRNGKey(self.config.seed), init, atoms0,
+                                            goal, steps, counter, stats, 0, t0, progress)
+        names = [str(o) for o in skeleton]
+        if out is not None:
+            return PlanResult(True, None, "solved", names, out[0], out[1], [stats], [names],
+                              counter.as_dict(), rolled, time.perf_counter() - t0, out[2])
+        failure = why or Failure.EXHAUSTED
+        return PlanResult(False, failure, failure.value, [], [], None, [stats], [names],
+                          counter.as_dict(), rolled, time.perf_counter() - t0)
+
+    def _continuous(self, key, init, atoms0, goal, steps, counter, stats, rolled, t0, progress):
+        cfg, scene = self.config, self.scene
+        n = cfg.particles
+        states = State(np.repeat(init.qpos[None], n, 0), np.repeat(init.qvel[None], n, 0))
+        atoms = [atoms0] * n
+        rec_idx = np.full(n, -1)
+        history: list[list[tuple[int, StepPlan]]] = []
+        for k, (op, names) in enumerate(steps):
+            slot = slot_of(op)
+            sname, sampler = self._samplers_for(names, slot)
+            st = OpStats(str(op), sname)
+            stats.append(st)
+            ready = np.array([op.pre <= symbolic_state(a) for a in atoms])
+            if not ready.any():
+                return None, rolled, None
+            last = k == len(steps) - 1
+            surv_states, surv_atoms, records = [], [], []
+            for _ in range(cfg.rounds):
+                if rolled >= cfg.budget:
+                    return None, rolled, Failure.BUDGET
+                if time.perf_counter() - t0 > cfg.time_limit_s:
+                    return None, rolled, Failure.TIMEOUT
+                st.rounds += 1
+                key, sub = jax.random.split(key)
+                ts = time.perf_counter()
+                pick = np.flatnonzero(ready)
+                batch = pick[np.resize(np.arange(len(pick)), n)]
+                prop = self.proposer.propose(sub, op, states[batch], {slot: sampler}, counter,
+                                             min(n, cfg.budget - rolled))
+                st.propose_s += time.perf_counter() - ts
+                for f in ("drawn", "sampler_rejected", "ik_rejected", "path_rejected"):
+                    setattr(st, f, getattr(st, f) + prop.stats[f])
+                if prop.call is None:
+                    continue
+                tr = time.perf_counter()
+                res = self._rollout(scene, prop.call, cfg.backend)
+                st.rollout_s += time.perf_counter() - tr
+                m = prop.call.batch
+                st.rolled_out += m
+                rolled += m
+                parents = batch[prop.parent]
+                end_q = np.asarray(res.state.qpos)
+                ids = self._next_id + np.arange(m)
+                self._next_id += m
+                good = np.zeros(m, bool)
+                for i in range(m):
+                    p = int(parents[i])
+                    good[i] = bool(res.ok[i]) and _effects_hold(op, atoms[p], res.atoms[i],
+                                                                states.qpos[p], end_q[i], scene)
+                    good[i] &= not last or goal <= res.atoms[i]
+                if self._recorder is not None:
+                    self._recorder(k, op, slot, states.qpos[parents], prop.values, good, ids)
+                for i in np.flatnonzero(good):
+                    p = int(parents[i])
+                    surv_states.append((end_q[i], np.asarray(res.state.qvel)[i]))
+                    surv_atoms.append(res.atoms[i])
+                    values = {kk: np.asarray(v[i]).round(6).tolist()
+                              for kk, v in prop.values.items()}
+                    records.append((int(rec_idx[p]), StepPlan(str(op), op.schema.name, op.args,
+                                                              prop.call.program[i], values,
+                                                              sname, int(res.steps[i])),
+                                    int(ids[i])))
+                if last and records and not cfg.collect_all:
+                    break
+                if len(records) >= max(1, n // 4):
+                    break
+            st.survived = len(records)
+            if progress:
+                progress(f"  {op}: {st.survived} survived of {st.rolled_out} rolled out "
+                         f"({st.drawn} drawn, {st.sampler_rejected} invalid, "
+                         f"{st.ik_rejected} no IK, {st.path_rejected} path blocked)")
+            if not records:
+                return None, rolled, None
+            history.append(records)
+            if last:
+                steps_, end = self._extract(history, 0, surv_states[0])
+                winners = {sid for j in range(len(records))
+                           for sid in self._lineage(history, j)}
+                return (steps_, end, sorted(winners)), rolled, None
+            rng = np.random.default_rng(cfg.seed + k + rolled)
+            choice = rng.integers(0, len(records), n)
+            states = State(np.stack([surv_states[c][0] for c in choice]),
+                           np.stack([surv_states[c][1] for c in choice]))
+            atoms = [surv_atoms[c] for c in choice]
+            rec_idx = choice
+        return None, rolled, None
+
+    @staticmethod
+    def _extract(history, index, end):
+        steps = []
+        for k in range(len(history) - 1, -1, -1):
+            parent, step, _ = history[k][index]
+            steps.append(step)
+            index = parent
+        return steps[::-1], State(end[0], end[1])
+
+    @staticmethod
+    def _lineage(history, index) -> list[int]:
+        """Sample ids of the rollouts on the path to final record ``index``."""
+        out = []
+        for k in range(len(history) - 1, -1, -1):
+            parent, _, sid = history[k][index]
+            out.append(sid)
+            index = parent
+        return out

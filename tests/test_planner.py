@@ -1,0 +1,64 @@
+"""The batched bilevel planner: every environment solved with its macro and generic samplers,
+plans that replay to the goal in native MuJoCo, and clear failures for unsolvable input."""
+
+import dataclasses
+
+import pytest
+
+import envs
+from envs.macros import reference_macro
+from mjx_tamp.errors import ConfigError, PlanningError
+from mjx_tamp.planner import Failure, Planner, PlannerConfig
+from mjx_tamp.playback import replay_plan
+from mjx_tamp.symbolic import on
+
+CONFIG = PlannerConfig(particles=32, candidates=8, rounds=6, budget=4000, backend="mujoco",
+                       max_skeletons=6, seed=0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", envs.ALL)
+def test_each_environment_is_solved_with_its_macro_and_replays(name):
+    problem = envs.make(name, None, 0)
+    result = Planner(problem.scene, CONFIG).solve(problem.state, problem.goal,
+                                                  [reference_macro(name)])
+    assert result.success, result.message
+    assert result.rolled_out <= CONFIG.budget
+    replay = replay_plan(problem.scene, problem.state, result.steps)
+    assert replay.reaches(problem.goal), sorted(map(str, replay.atoms))
+    # the accounting adds up
+    ops = result.accounting[-1]
+    assert sum(o.rolled_out for o in ops) <= result.rolled_out
+    assert all(o.drawn >= o.sampler_rejected + o.ik_rejected for o in ops)
+
+
+def test_a_goal_no_skeleton_reaches_fails_at_once():
+    problem = envs.make("hook", None, 0)
+    goal = frozenset({on("target", "l_stick"), on("l_stick", "target")})
+    result = Planner(problem.scene, dataclasses.replace(CONFIG, max_skeleton_length=2)).solve(
+        problem.state, goal)
+    assert not result.success and result.failure is Failure.NO_SKELETON
+    assert result.rolled_out == 0
+
+
+def test_an_unreachable_target_ends_with_a_reason_not_a_hang():
+    # basis operators only and a one-step bound: the only skeleton grasps the target directly,
+    # which lies beyond the arm's reach
+    problem = envs.make("hook", None, 0)
+    cfg = dataclasses.replace(CONFIG, max_skeleton_length=1, rounds=2, budget=200)
+    result = Planner(problem.scene, cfg).solve(problem.state, problem.goal)
+    assert not result.success
+    assert result.failure in (Failure.EXHAUSTED, Failure.BUDGET)
+    assert {tuple(t) for t in result.skeletons_tried} == {("grasp(target)",)}
+    assert "grasp(target)" in result.message
+    assert result.accounting[0][0].ik_rejected + result.accounting[0][0].sampler_rejected > 0
+
+
+def test_bad_input_is_refused():
+    with pytest.raises(ConfigError, match="particles"):
+        PlannerConfig(particles=0)
+    problem = envs.make("hook", None, 0)
+    planner = Planner(problem.scene, CONFIG)
+    with pytest.raises(PlanningError, match="qpos"):
+        planner.solve(type(problem.state)(problem.state.qpos[:5], problem.state.qvel),
+                      problem.goal)
