@@ -17,13 +17,12 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from envs.objects import make_object
 from mjx_tamp.errors import ConfigError, check_choice
 from mjx_tamp.geometry import Shape
 from mjx_tamp.robot import panda
 from mjx_tamp.sim import Placed, Scene, SceneSpec, SimOptions, State, Table, build_scene
 from mjx_tamp.symbolic import Atom
-
-from envs.objects import make_object
 
 
 @dataclasses.dataclass(frozen=True)

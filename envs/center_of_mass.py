@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
+from envs.base import EnvConfig, Layout, MechanismEnv, Slot
 from mjx_tamp.geometry import Shape, box
 from mjx_tamp.sim import Placed
 from mjx_tamp.symbolic import hand_empty, on
-
-from envs.base import EnvConfig, Layout, MechanismEnv, Slot
 
 BLOCK_XY = (0.55, 0.2)
 # A 4 cm x 4 cm top, 15 cm tall: taller than any object's overhang (<= 16 cm) reaches steeper

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 
+from envs.base import EnvConfig, Layout, MechanismEnv, Slot
 from mjx_tamp.sim import Table
 from mjx_tamp.symbolic import holding
-
-from envs.base import EnvConfig, Layout, MechanismEnv, Slot
 
 EDGE_Y = 0.42  # the table's +y edge, within the arm's reach
 

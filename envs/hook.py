@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from mjx_tamp.symbolic import holding
-
 from envs.base import EnvConfig, Layout, MechanismEnv, Slot
+from mjx_tamp.symbolic import holding
 
 TARGET_X = 1.0  # beyond reach (IK fails), and within reach after a 25 cm pull
 
@@ -17,7 +16,10 @@ class HookEnv(MechanismEnv):
 
     def layout(self, variant: str, config: EnvConfig) -> Layout:
         slots = (
-            Slot(variant, variant, xy=(0.45, -0.22)),
+            # In line with the lane beside the target: the teacher slides the tool out along its
+            # axis, held near the end of its handle (dragged sideways over a long way, a tool
+            # held there turns in the pinch).
+            Slot(variant, variant, xy=(0.55, -0.12)),
             Slot("target", "cube", xy=(TARGET_X, 0.05)),
         )
         return Layout(slots, (), frozenset({holding("target")}),

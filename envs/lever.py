@@ -1,44 +1,51 @@
-"""lever: a thin board rests across a fulcrum; a heavy object on its raised end tips it so the
-other end lifts clear of the table, where it can be grasped.
+"""lever: a thin board rests across a fulcrum; a heavy object on its raised far end tips it so
+its near end lifts well clear, where the hand can close across the board's thickness.
 
-The fulcrum is a low post with a round ridge (the pivot) along y at ``FULCRUM_X``; a sharp convex
-edge cut into the thin board in MuJoCo, a capsule ridge gives two clean contacts. The board's near (robot-side, -x) end rests on the table and its bottom face on the pivot, so it rises
-toward +x; its centre of mass lies ``BOARD_OFFSET`` on the near side of the pivot, which keeps it
-resting that way. The board is light (a balsa-like 40 g) so that even the lightest weight, a 20 g
-walnut, outweighs it on the far arm: 20 g x ~8 cm = 1.6e-3 kg m against at most 40 g x 2 cm =
-0.8e-3 kg m with the board's x jitter. Tipped, the board's far end rests on the table and the near
-end is ``lift_height()`` (about 5.6 cm) up: room for a finger under it.
+Three fixtures carry the board. The fulcrum (the pivot), a post with a round ridge along y on
+top (a capsule: primitives give clean contacts), ``FULCRUM_HEIGHT`` (6.8 cm) high at
+``FULCRUM_X``; a rest, a like ridge as high, under the board's near (robot-side, -x) part,
+``REST_INSET`` in from its near end; and a stop, a low step under its far end with a fence just
+beyond it. The board's centre of mass lies ``BOARD_OFFSET`` on the near side of the pivot, so it
+rests level on the fulcrum and the rest, 7 cm up: every part of it then lies well below the
+hand's half length along the fingers' closing axis (10 cm), so no grasp across its thickness
+clears the table (and it is too wide, 12 cm, to grasp across). A weight on the far arm tips it
+until its far edge lands on the step: the board then slopes ``TIPPED_PITCH`` (16 degrees, gentle
+enough for every weight to stay put) and its near end stands ``lift_height()`` (11.5 cm) up,
+high enough for the hand to close across it, approaching along the board. The rest sits far
+enough in (7 cm) that the lower finger, 5 cm long, passes under the lifted near end without
+reaching it; the step keeps the swing short, so that even the 400 g box does not slam the far
+end down. MuJoCo's soft contacts let the tipped, loaded board creep down its slope (mm/s): the
+fence ends the creep within about 2 cm and keeps a weight from sliding off the far end. (A
+taller fulcrum with the far end landing on the table instead tips the board 22 degrees: the box
+then slid off.)
+
+The board is light (a balsa-like 40 g) so that even the lightest weight, a 20 g walnut, outweighs
+it on the far arm: 20 g x ~9 cm = 1.8e-3 kg m against at most 40 g x 2.5 cm = 1.0e-3 kg m with
+the board's x jitter.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from envs.base import EnvConfig, Layout, MechanismEnv, Slot
+from envs.objects import BOARD_HALF
 from mjx_tamp.geometry import Shape, box, capsule
 from mjx_tamp.sim import Placed
 from mjx_tamp.symbolic import holding
 
-from envs.base import EnvConfig, Layout, MechanismEnv, Slot
-from envs.objects import BOARD_HALF
-
 FULCRUM_X = 0.58
-FULCRUM_HEIGHT = 0.025  # the pivot edge's height above the table
-FULCRUM_BASE = 0.015  # half width of the post along x
-FULCRUM_RIDGE = 0.006  # radius of the round ridge on top (the pivot; primitives collide well)
-FULCRUM_LENGTH = 0.09  # half length along y
-BOARD_OFFSET = 0.015  # the board's centre of mass lies this far on the near side of the pivot
-BOARD_JITTER_X = 0.005  # keeps the offset within 1-2 cm
+FULCRUM_HEIGHT = 0.068  # the pivot ridge's top above the table
+REST_INSET = 0.07  # the rest touches the board this far (along it) from its near end
+REST_PITCH = 0.0  # the board's slope at rest (far end up): level, so that it does not creep
+TIPPED_PITCH = float(np.deg2rad(16.0))  # its slope tipped onto the stop (near end up)
+RIDGE_RADIUS = 0.006  # radius of the round ridge on top of each post
+POST_HALF_X = 0.012  # half width of the posts along x
+FULCRUM_LENGTH = 0.09  # half length of the ridges along y ...
+REST_LENGTH = 0.11  # ... the rest's and the stop's longer: the yawed board's ends swing wider
+BOARD_OFFSET = 0.02  # the board's centre of mass lies this far on the near side of the pivot
+BOARD_JITTER_X = 0.005  # keeps the offset within 1.5-2.5 cm
 BOARD_JITTER_Y = 0.04
-
-
-def fulcrum() -> Shape:
-    """A post with a round ridge (the pivot) along y on top, ``FULCRUM_HEIGHT`` high."""
-    b, r, h, ln = FULCRUM_BASE, FULCRUM_RIDGE, FULCRUM_HEIGHT, FULCRUM_LENGTH
-    post_h = (h - r) / 2
-    return Shape("fulcrum", (
-        box((b, ln, post_h), pos=(0.0, 0.0, post_h)),
-        capsule(r, ln - r, pos=(0.0, 0.0, h - r), euler=(np.pi / 2, 0.0, 0.0)),
-    ), mass=1.0, friction=0.8, rgba=(0.35, 0.35, 0.4, 1.0))
 
 
 def pivot_distance() -> float:
@@ -46,24 +53,110 @@ def pivot_distance() -> float:
     return BOARD_HALF[0] + BOARD_OFFSET
 
 
+def rest_span() -> float:
+    """Distance along the board between its contacts with the pivot and the rest."""
+    return pivot_distance() - REST_INSET
+
+
+# A board lying on two ridges of one radius is parallel to the line through their axes.
+REST_HEIGHT = FULCRUM_HEIGHT - rest_span() * float(np.sin(REST_PITCH))
+
+
+def ridge(name: str, height: float, half_length: float) -> Shape:
+    """A post with a round ridge along y on top, ``height`` high (frame origin on the table)."""
+    b, r, ln = POST_HALF_X, RIDGE_RADIUS, half_length
+    post_h = (height - r) / 2
+    return Shape(name, (
+        box((b, ln, post_h), pos=(0.0, 0.0, post_h)),
+        capsule(r, ln - r, pos=(0.0, 0.0, height - r), euler=(np.pi / 2, 0.0, 0.0)),
+    ), mass=1.0, friction=0.8, rgba=(0.35, 0.35, 0.4, 1.0))
+
+
+def fulcrum() -> Shape:
+    return ridge("fulcrum", FULCRUM_HEIGHT, FULCRUM_LENGTH)
+
+
+def rest() -> Shape:
+    return ridge("rest", REST_HEIGHT, REST_LENGTH)
+
+
+FENCE_GAP = 0.022  # the fence's inner face this far beyond the resting board's far end: more
+# than the x jitter and the yawed board's corner (1.1 cm past the end at 15 degrees) together
+FENCE_HALF_X = 0.006
+FENCE_RISE = 0.02  # the fence's top this far above the tipped board's far end (top face)
+STEP_DEPTH = 0.05  # how far in from the fence the stop's flat top reaches
+
+
+def _far_end_tipped() -> np.ndarray:
+    """(x, z) of the tipped board's far end, bottom edge."""
+    a = TIPPED_PITCH
+    far = 2 * BOARD_HALF[0] - pivot_distance()
+    return _contact(-a) + far * np.array([np.cos(a), -np.sin(a)])
+
+
+def fence_x() -> float:
+    """x of the fence's inner face."""
+    far = 2 * BOARD_HALF[0] - pivot_distance()
+    return float(_contact(REST_PITCH)[0] + far * np.cos(REST_PITCH) + FENCE_GAP)
+
+
+def stop() -> Shape:
+    """A step under the board's far end, on which its bottom edge lands when it tips, and, just
+    beyond the end, a low fence (the frame's origin is on the table at the fence's inner face).
+    MuJoCo's soft contacts let a loaded board creep down its slope (mm/s); the fence ends the
+    creep, and keeps a weight from sliding off the far end."""
+    z = float(_far_end_tipped()[1])
+    top = z + 2 * BOARD_HALF[2] + FENCE_RISE
+    return Shape("stop", (
+        box((STEP_DEPTH / 2, REST_LENGTH, z / 2), pos=(-STEP_DEPTH / 2, 0.0, z / 2)),
+        box((FENCE_HALF_X, REST_LENGTH, top / 2), pos=(FENCE_HALF_X, 0.0, top / 2)),
+    ), mass=1.0, friction=0.8, rgba=(0.35, 0.35, 0.4, 1.0))
+
+
 def rest_pitch() -> float:
-    """The board's initial inclination (rad, raising +x) with its near end on the table."""
-    return float(np.arcsin(FULCRUM_HEIGHT / pivot_distance()))
+    """The board's initial inclination (rad, raising +x), on the fulcrum and the rest."""
+    return REST_PITCH
+
+
+def tipped_pitch() -> float:
+    """The board's inclination (rad, raising its near end) tipped onto the stop."""
+    return TIPPED_PITCH
+
+
+def rest_x() -> float:
+    """x of the rest's ridge axis."""
+    return float(FULCRUM_X - rest_span() * np.cos(REST_PITCH))
+
+
+def _contact(pitch: float) -> np.ndarray:
+    """Where the board's bottom face touches the pivot ridge (x, z), the board pitched by
+    ``pitch`` (rad, positive raising +x)."""
+    r = RIDGE_RADIUS
+    return np.array([FULCRUM_X - r * np.sin(pitch), FULCRUM_HEIGHT - r + r * np.cos(pitch)])
 
 
 def lift_height() -> float:
-    """Height of the near end's bottom edge once the far end is pushed down to the table."""
-    far = 2 * BOARD_HALF[0] - pivot_distance()
-    return FULCRUM_HEIGHT * (1 + pivot_distance() / far)
+    """Height of the near end's bottom edge once the board is tipped onto the stop (its far
+    bottom edge on the stop's step)."""
+    a = TIPPED_PITCH
+    return float(_contact(-a)[1] + pivot_distance() * np.sin(a))
+
+
+def rest_height_of_far_end() -> float:
+    """Height of the far end's bottom edge at rest: the highest point of the resting board's
+    bottom face."""
+    a = REST_PITCH
+    return float(_contact(a)[1] + (2 * BOARD_HALF[0] - pivot_distance()) * np.sin(a))
 
 
 def board_pose() -> tuple[float, float]:
-    """(x, z) of the board's centre at rest (bottom face on the pivot, near edge on the table)."""
-    a = rest_pitch()
+    """(x, z) of the board's centre at rest (bottom face on the pivot and the rest)."""
+    a = REST_PITCH
     hx, _, hz = BOARD_HALF
-    x0 = FULCRUM_X - pivot_distance() * np.cos(a)  # the near bottom edge
-    return (float(x0 + hx * np.cos(a) - hz * np.sin(a)),
-            float(hx * np.sin(a) + hz * np.cos(a)))
+    cx, cz = _contact(a)
+    u, n = np.array([np.cos(a), np.sin(a)]), np.array([-np.sin(a), np.cos(a)])
+    centre = np.array([cx, cz]) + (hx - pivot_distance()) * u + hz * n
+    return float(centre[0]), float(centre[1])
 
 
 class LeverEnv(MechanismEnv):
@@ -76,10 +169,12 @@ class LeverEnv(MechanismEnv):
         bx, bz = board_pose()
         # A negative pitch raises the board's far (+x) end.
         slots = (
-            Slot("board", "board", xy=(bx, 0.0), tilt=(0.0, -rest_pitch()), z=bz + 0.0005,
+            Slot("board", "board", xy=(bx, 0.0), tilt=(0.0, -REST_PITCH), z=bz + 0.0005,
                  jitter_xy=(BOARD_JITTER_X, BOARD_JITTER_Y)),
             Slot(variant, variant, xy=(0.4, -0.3)),
         )
-        fixtures = (Placed("fulcrum", fulcrum(), (FULCRUM_X, 0.0, 0.0)),)
+        fixtures = (Placed("fulcrum", fulcrum(), (FULCRUM_X, 0.0, 0.0)),
+                    Placed("rest", rest(), (rest_x(), 0.0, 0.0)),
+                    Placed("stop", stop(), (fence_x(), 0.0, 0.0)))
         return Layout(slots, fixtures, frozenset({holding("board")}),
                       {"board": "board", "weight": variant, "fulcrum": "fulcrum"})

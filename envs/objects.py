@@ -126,12 +126,12 @@ def cube(half: float = 0.025, mass: float = 0.1, name: str = "cube") -> Shape:
     return Shape(name, (box((half, half, half)),), mass=mass, friction=0.6, rgba=PLASTIC)
 
 
-BOARD_HALF = (0.13, 0.06, 0.004)
+BOARD_HALF = (0.15, 0.06, 0.004)
 
 
 def lever_plate() -> Shape:
-    """A thin 26 cm x 12 cm x 8 mm balsa board (40 g): too thin to grasp while it lies flat, and
-    light enough for a walnut to tip it on the lever's fulcrum."""
+    """A thin 30 cm x 12 cm x 8 mm balsa board (40 g): too thin to grasp while it lies low, too
+    wide to grasp across, and light enough for a walnut to tip it on the lever's fulcrum."""
     return Shape("board", (box(BOARD_HALF),), mass=0.04, friction=0.7,
                  rgba=(0.85, 0.75, 0.55, 1.0))
 

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from envs.base import EnvConfig, Layout, MechanismEnv, Slot
 from mjx_tamp.geometry import Shape, box
 from mjx_tamp.sim import Placed
 from mjx_tamp.symbolic import holding
-
-from envs.base import EnvConfig, Layout, MechanismEnv, Slot
 
 TUNNEL_XY = (0.55, 0.12)
 # Half extents of the opening: x (width), y (length), z (height). The 5 cm cube leaves 1 cm beside

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from mjx_tamp.errors import check_choice
-
 from envs.base import EnvConfig, MechanismEnv, Problem
 from envs.center_of_mass import CenterOfMassEnv
 from envs.edge import EdgeEnv
@@ -11,6 +9,7 @@ from envs.hook import HookEnv
 from envs.lever import LeverEnv
 from envs.poke import PokeEnv
 from envs.slope_blocker import SlopeBlockerEnv
+from mjx_tamp.errors import check_choice
 
 ENVS: dict[str, type[MechanismEnv]] = {
     cls.name: cls

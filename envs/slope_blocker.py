@@ -7,27 +7,24 @@ while every blocker (friction 0.5-0.6, 60-120 g) holds itself and the cube: the 
 cone only guarantees mu / sqrt(2) in the worst tangent direction, so a blocker needs
 m_b (0.42 cos a - sin a) > m_c (sin a - 0.1 cos a), which holds 2x for the 60 g wooden stick.
 The stacked contact (cube on blocker on slope) needs more solver iterations than the project's
-default of 4 to converge: with 4 the cube is launched off the blocker; 8 are used here.
+old default of 4 to converge (with 4 the cube was launched off the blocker); the project's
+10 suffice.
 """
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
-
-from mjx_tamp.geometry import Shape, box
-from mjx_tamp.sim import Placed
-from mjx_tamp.symbolic import hand_empty, on
 
 from envs.base import EnvConfig, Layout, MechanismEnv, Slot
 from envs.objects import SLIPPERY
+from mjx_tamp.geometry import Shape, box
+from mjx_tamp.sim import Placed
+from mjx_tamp.symbolic import hand_empty, on
 
 SLOPE_DEG = 12.0  # steeper than the object's friction allows (tan 12 deg = 0.21 > 0.1)
 SLOPE_HALF = (0.13, 0.15, 0.01)
 SLOPE_XY = (0.55, 0.2)
 OBJECT_FRICTION = SLIPPERY  # the plank's surface: MuJoCo takes the larger of two frictions
-SOLVER_ITERATIONS = 8
 
 
 def slope_centre_z() -> float:
@@ -55,13 +52,6 @@ class SlopeBlockerEnv(MechanismEnv):
     variants = ("wooden_stick", "l_stick", "spoon")
     variant_role = "blocker"
     description = "place a blocker on the slope, then place the object against it"
-
-    @classmethod
-    def default_config(cls) -> EnvConfig:
-        base = EnvConfig()
-        return dataclasses.replace(base, options=dataclasses.replace(
-            base.options, iterations=SOLVER_ITERATIONS,
-            ls_iterations=max(SOLVER_ITERATIONS, base.options.ls_iterations)))
 
     def layout(self, variant: str, config: EnvConfig) -> Layout:
         slots = (

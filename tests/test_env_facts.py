@@ -3,8 +3,9 @@
 No planner is involved: objects are teleported (their free joints' qpos set) to hand-written
 poses, the arm is posed by a small least-squares IK, pushes are kinematic, and the outcome is read
 with the contact abstraction after the scene settles. Everything is native MuJoCo (no JAX
-compiles), with the environments' own solver settings. The "edge ungraspable" and "hook
-unreachable" facts belong to the sampler/IK tests.
+compiles), with the environments' own solver settings, except the lever's "ungraspable at rest,
+graspable tipped", which asks the generic grasp sampler G and the IK. The "edge ungraspable" and
+"hook unreachable" facts belong to the sampler/IK tests.
 """
 
 from __future__ import annotations
@@ -120,8 +121,9 @@ def solve_ik(target: np.ndarray, q0=panda.HOME) -> np.ndarray:
 def _lever_place(problem: Problem, far_side: bool, margin: float = 0.015, side: float = 0.0,
                  turn: float = 0.0):
     """Places the weight (long axis along the board, turned by ``turn``, ``side`` off the
-    board's axis) on the board's top face, its footprint ``margin`` inside the far end (or the
-    near end), dropped from 1 cm."""
+    board's axis) on the board's top face, dropped from 1 cm: on the far arm its footprint
+    ``margin`` inside the far end; on the near arm its centre of mass ``margin`` inboard of the
+    rest (the near end overhangs the rest: a weight out there tips the board over it)."""
     weight = problem.roles["weight"]
     qpos = problem.state.qpos.copy()
     bpos, brot = pose_of(problem, qpos, "board")
@@ -131,7 +133,7 @@ def _lever_place(problem: Problem, far_side: bool, margin: float = 0.015, side: 
     # heavy end (the cup, the bowl) toward the board's end it is placed on
     yaw = (0.0 if far_side else np.pi) + turn
     v = Rotation.from_euler("z", yaw).apply(verts)
-    x = (hx - v[:, 0].max() - margin) if far_side else (-hx - v[:, 0].min() + margin)
+    x = (hx - v[:, 0].max() - margin) if far_side else (-hx + lever_env.REST_INSET + margin)
     place_on_surface(problem, qpos, weight, bpos + brot.apply([0, 0, hz]), brot, (x, side),
                      yaw, 0.01)
     return qpos, x
@@ -143,24 +145,39 @@ def _near_end_height(problem: Problem, qpos: np.ndarray) -> float:
     return float((bpos + brot.apply([-hx, 0.0, 0.0]))[2])
 
 
+FINGER_THICKNESS = 2 * panda.FINGER_HALF[1]
+"""A finger's thickness along the closing axis: the least lift that lets one under the end."""
+HAND_REACH = panda.HAND_HALF[1]
+"""The hand's half length along the closing axis: a grasp across the board's thickness needs its
+end about this high (the hand then clears the table below it)."""
+
+
+def _tipped(problem: Problem, side: float = 0.0, turn: float = 0.0):
+    """The weight dropped on the far end, settled for 2 s; returns (data, the weight's x)."""
+    qpos, x = _lever_place(problem, far_side=True, side=side, turn=turn)
+    return simulate(problem, qpos, 2.0), x
+
+
 @pytest.mark.parametrize(("side", "turn"), ((0.0, 0.0), (0.02, 0.25)))
 @pytest.mark.parametrize("seed", SEEDS)
 @pytest.mark.parametrize("weight", envs.variants("lever"))
 def test_lever_weight_on_far_end_lifts_near_end(weight, seed, side, turn):
     problem = envs.make("lever", weight, seed)
-    qpos, x = _lever_place(problem, far_side=True, side=side, turn=turn)
+    before = _near_end_height(problem, problem.state.qpos)
+    data, x = _tipped(problem, side, turn)
     pivot_x = lever_env.BOARD_OFFSET  # in the board frame, nominally
     assert x > pivot_x + 0.02, "the weight's centre of mass must lie beyond the fulcrum"
-    before = _near_end_height(problem, qpos)
-    data = simulate(problem, qpos, 2.0)
-    lift = _near_end_height(problem, data.qpos) - before
-    assert lift > 0.025, f"near end lifted only {lift * 100:.1f} cm"
+    near = _near_end_height(problem, data.qpos)
+    assert near - before > FINGER_THICKNESS, f"near end lifted only {(near - before) * 100:.1f} cm"
+    assert near > HAND_REACH, f"near end only {near * 100:.1f} cm up"
     atoms = atoms_of(problem, data)
     assert on(weight, "board") in atoms
     assert on("board", "fulcrum") in atoms
+    assert on("board", "stop") in atoms
     # ... and it stays there, at rest
     data2 = simulate(problem, data.qpos.copy(), 1.0)
-    assert _near_end_height(problem, data2.qpos) - before > 0.025
+    assert _near_end_height(problem, data2.qpos) > HAND_REACH
+    assert on(weight, "board") in atoms_of(problem, data2)
     assert object_speed(problem, data2, "board") < 0.02
 
 
@@ -171,17 +188,55 @@ def test_lever_weight_on_near_end_does_not_lift(weight):
     before = _near_end_height(problem, qpos)
     data = simulate(problem, qpos, 2.0)
     assert abs(_near_end_height(problem, data.qpos) - before) < 0.005
-    assert on("board", "table") in atoms_of(problem, data)
+    assert on("board", "rest") in atoms_of(problem, data)
 
 
-def test_lever_board_rests_near_end_down():
+def test_lever_board_rests_low_and_level():
     for seed in SEEDS:
         problem = envs.make("lever", "box", seed)
         near = _near_end_height(problem, problem.state.qpos)
-        assert near < 0.01
+        assert abs(near - lever_env.REST_HEIGHT - lever_env.BOARD_HALF[2]) < 0.003
         data = simulate(problem, problem.state.qpos.copy(), 2.0)
         assert abs(_near_end_height(problem, data.qpos) - near) < 0.002
-    assert lever_env.lift_height() > 0.025 + 0.02
+        hx = problem.scene.shape("board").bounds[1][0]
+        _, brot = pose_of(problem, data.qpos, "board")
+        far = brot.apply([hx, 0.0, 0.0])[2] - brot.apply([-hx, 0.0, 0.0])[2]
+        assert abs(far) < 0.005  # level: nothing of it stands higher than the near end
+    assert lever_env.rest_height_of_far_end() < HAND_REACH - 0.02
+    assert lever_env.lift_height() > HAND_REACH + 0.01
+
+
+def _board_grasps(problem: Problem, qpos: np.ndarray, n: int = 1024):
+    """G's candidates for the board in states ``qpos`` (B, nq) of ``problem``'s scene, and
+    which of them IK reaches."""
+    import jax
+
+    from mjx_tamp.samplers import bodies
+    from mjx_tamp.samplers.grasp import grasp_object, reachable_grasps
+
+    states = State(qpos, np.zeros((len(qpos), problem.scene.nv)))
+    samples = grasp_object(jax.random.PRNGKey(0), problem.scene, "board", states, n)
+    reached, _ = reachable_grasps(jax.random.PRNGKey(1), samples,
+                                  bodies.body_poses(problem.scene, "board", qpos))
+    return np.asarray(samples.valid), np.asarray(reached.valid)
+
+
+def test_lever_resting_board_is_ungraspable():
+    """G finds no grasp of the resting board: across its thickness the hand would enter the
+    table, and it is too wide (12 cm) and too long to grasp across otherwise."""
+    problems = [envs.make("lever", "box", seed) for seed in SEEDS]
+    valid, _ = _board_grasps(problems[0], np.stack([p.state.qpos for p in problems]))
+    assert valid.sum(-1).tolist() == [0] * len(problems)
+
+
+@pytest.mark.parametrize("weight", envs.variants("lever"))
+def test_lever_tipped_board_is_graspable(weight):
+    """Tipped by any weight, the board's lifted near end has valid grasps, and IK reaches them."""
+    problems = [envs.make("lever", weight, seed) for seed in SEEDS]
+    qpos = np.stack([_tipped(p)[0].qpos for p in problems])
+    valid, reached = _board_grasps(problems[0], qpos)  # one scene: same bodies, other states
+    assert (valid.sum(-1) >= 5).all(), valid.sum(-1)
+    assert (reached.sum(-1) >= 5).all(), reached.sum(-1)
 
 
 # --------------------------------------------------------------------------- poke
@@ -473,7 +528,7 @@ def test_randomisation_reproducible_from_seed(name):
 EXPECTED = {
     "edge": lambda p: {on(p.roles["target"], "table")},
     "hook": lambda p: {on(p.roles["tool"], "table"), on("target", "table")},
-    "lever": lambda p: {on("board", "fulcrum"), on("board", "table"),
+    "lever": lambda p: {on("board", "fulcrum"), on("board", "rest"),
                         on(p.roles["weight"], "table")},
     "poke": lambda p: {on(p.roles["tool"], "table"), on("target", "table")},
     "center_of_mass": lambda p: {on(p.roles["object"], "stand")},

@@ -1,0 +1,115 @@
+"""Self-play: run a mechanism's macro with generic samplers on randomised training instances and
+keep every rolled-out sample's context, parameters and outcome.
+
+For each (object, seed) instance the macro is bound to the instance's objects by role and its
+skeleton searched with the batched planner in collect mode; the planner's recorder hands over
+every rolled-out batch. A sample is a *success* when its own operator showed its effects and a
+*winner* when it lies on a path of samples that reached the goal. One ``.npz`` file per instance
+makes the dataset resumable: instances already on disk are skipped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+import envs
+from learn.features import FeatureSpec, slot_name
+from learn.sampler import training_pairs
+from mjx_tamp.actions import roles_of
+from mjx_tamp.errors import ConfigError
+from mjx_tamp.planner import Planner, PlannerConfig
+from mjx_tamp.symbolic import Macro, basis_schemas, ground_op
+
+
+@dataclasses.dataclass(frozen=True)
+class SelfPlayConfig:
+    seeds: tuple[int, ...] = tuple(range(100, 112))
+    objects: tuple[str, ...] = ()  # training variants; default: all of the environment's
+    planner: PlannerConfig = PlannerConfig(particles=32, candidates=8, rounds=4, budget=3000,
+                                           backend="mujoco", collect_all=True)
+
+    def __post_init__(self):
+        if not self.seeds:
+            raise ConfigError("self-play needs at least one seed")
+
+
+def bind_macro(macro: Macro, demo_roles: dict[str, str], roles: dict[str, str]):
+    """The macro ground on an instance: each variable named after a demonstration object is
+    bound to the instance's object in the same role; fixtures keep their names."""
+    by_name = {name: role for role, name in demo_roles.items()}
+    args = []
+    for var, _ in macro.params:
+        name = var[1:]
+        args.append(roles[by_name[name]] if name in by_name else name)
+    schema = macro.to_schema(basis_schemas())
+    return ground_op(schema, tuple(args))
+
+
+def collect(mechanism: str, macro: Macro, demo_roles: dict[str, str], out: str | Path,
+            config: SelfPlayConfig = SelfPlayConfig(), spec: FeatureSpec = FeatureSpec(),
+            progress=None) -> list[Path]:
+    """Runs self-play on every (object, seed) of ``config``; returns the instance files."""
+    from tqdm.auto import tqdm
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    objects = config.objects or envs.variants(mechanism)
+    jobs = [(o, s) for o in objects for s in config.seeds]
+    files = []
+    for obj, seed in tqdm(jobs, desc=f"self-play {mechanism}", unit="instance"):
+        path = out / f"{obj}_s{seed}.npz"
+        files.append(path)
+        if path.exists():
+            continue
+        problem = envs.make(mechanism, obj, seed)
+        rows: dict[int, dict[str, list]] = {}
+
+        def record(k, op, slot, qpos, values, ok, ids, problem=problem, rows=rows):
+            name = slot_name(slot)
+            ctx, par = training_pairs(slot, problem.scene, roles_of(op), qpos, values[name],
+                                      spec)
+            r = rows.setdefault(k, {"slot": name, "ctx": [], "par": [], "ok": [], "id": []})
+            r["ctx"].append(ctx)
+            r["par"].append(par)
+            r["ok"].append(np.asarray(ok))
+            r["id"].append(np.asarray(ids))
+
+        planner = Planner(problem.scene, dataclasses.replace(config.planner, seed=seed),
+                          recorder=record)
+        op = bind_macro(macro, demo_roles, problem.roles)
+        result = planner.solve_skeleton(problem.state, problem.goal, [op], [macro])
+        winners = set(result.success_ids)
+        arrays = {}
+        for k, r in rows.items():
+            ids = np.concatenate(r["id"])
+            arrays[f"ctx{k}"] = np.concatenate(r["ctx"]).astype(np.float32)
+            arrays[f"par{k}"] = np.concatenate(r["par"]).astype(np.float32)
+            arrays[f"ok{k}"] = np.concatenate(r["ok"])
+            arrays[f"win{k}"] = np.isin(ids, list(winners))
+        head = {"mechanism": mechanism, "obj": obj, "seed": seed, "solved": result.success,
+                "rolled_out": result.rolled_out,
+                "slots": {str(k): r["slot"] for k, r in rows.items()}}
+        np.savez_compressed(path, header=np.array(json.dumps(head)), **arrays)
+        if progress:
+            progress(f"{obj} seed {seed}: solved={result.success}, {result.rolled_out} rolled "
+                     f"out")
+    return files
+
+
+def load(files: list[Path]) -> dict[int, dict[str, np.ndarray]]:
+    """Step index -> {"slot", "ctx" (N, C), "par" (N, P), "ok" (N,), "win" (N,)} over files."""
+    out: dict[int, dict] = {}
+    for f in files:
+        with np.load(f, allow_pickle=False) as z:
+            head = json.loads(str(z["header"]))
+            for k, slot in head["slots"].items():
+                k = int(k)
+                d = out.setdefault(k, {"slot": slot, "ctx": [], "par": [], "ok": [], "win": []})
+                for key in ("ctx", "par", "ok", "win"):
+                    d[key].append(z[f"{key}{k}"])
+    return {k: {"slot": d["slot"], **{key: np.concatenate(d[key]) for key in
+                                      ("ctx", "par", "ok", "win")}} for k, d in out.items()}

@@ -1,0 +1,158 @@
+"""Learn one mechanism end to end: demonstration -> induction -> self-play -> samplers.
+
+``python -m learn.train --mechanism hook`` (or ``mjx-tamp learn hook``) reads the shipped
+demonstration ``envs/demos/<mechanism>.npz``, induces the macro, runs self-play on training
+instances, fits one mixture density network per continuous slot of the macro's steps on the
+samples that reached the goal (or, while those are few, on those whose step succeeded), and
+writes a versioned checkpoint directory: weights, the macro (with its steps naming the learned
+samplers), the feature specification, library versions and training metrics.
+:func:`load_mechanism` turns a checkpoint back into what the planner takes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+import envs
+from learn import checkpoint, mdn, selfplay
+from learn.features import FeatureSpec, context_dim, param_dim
+from learn.induction import induce, macro_from_json, macro_to_json
+from learn.sampler import LearnedSampler
+from learn.training import TrainConfig, fit
+from mjx_tamp.errors import CheckpointError, MjxTampError
+from mjx_tamp.sim.recording import Recording
+from mjx_tamp.symbolic import Macro, SlotKind, Step
+
+DEMOS = Path(envs.__file__).parent / "demos"
+CHECKPOINTS = Path(__file__).parent / "checkpoints"
+MIN_WINNERS = 40
+"""Below this many goal-reaching samples a step trains on its step-level successes."""
+
+
+@dataclasses.dataclass(frozen=True)
+class LearnConfig:
+    selfplay: selfplay.SelfPlayConfig = selfplay.SelfPlayConfig()
+    train: TrainConfig = TrainConfig(epochs=300, patience=25)
+    components: int = 8
+    hidden: tuple[int, ...] = (128, 128)
+
+
+def demo_problem(rec: Recording):
+    cfg = envs.get(rec.header["env"]).default_config()
+    if rec.header.get("jitter", None) == 0:
+        cfg = dataclasses.replace(cfg, jitter_xy=0.0, jitter_yaw=0.0)
+    return envs.make(rec.header["env"], rec.header["variant"], int(rec.header["seed"]), cfg)
+
+
+def learned_name(mechanism: str, step: int) -> str:
+    return f"learned:{mechanism}/{step}"
+
+
+def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = LearnConfig(),
+                    log=print, data_dir: str | Path | None = None) -> Path:
+    """Runs the whole pipeline; returns the checkpoint directory ``workdir``. The self-play
+    dataset goes to ``data_dir`` (default ``out/selfplay/<mechanism>``; it is resumable)."""
+    t0 = time.perf_counter()
+    workdir = Path(workdir)
+    data_dir = Path(data_dir) if data_dir is not None else Path("out/selfplay") / mechanism
+    rec = Recording.load(DEMOS / f"{mechanism}.npz")
+    demo = demo_problem(rec)
+    macro = induce(mechanism, demo.scene, rec)
+    log(f"induced {mechanism}: " + " -> ".join(f"{s.schema}({', '.join(s.args)})"
+                                               for s in macro.steps))
+    t_ind = time.perf_counter()
+    files = selfplay.collect(mechanism, macro, demo.roles, data_dir,
+                             config.selfplay, progress=log)
+    data = selfplay.load(files)
+    t_sp = time.perf_counter()
+    spec = FeatureSpec()
+    models, metrics, steps = {}, {}, []
+    for k, st in enumerate(macro.steps):
+        d = data.get(k)
+        samplers = st.samplers
+        if d is not None:
+            win, ok = d["win"], d["ok"]
+            use = win if win.sum() >= MIN_WINNERS else ok
+            label = "winners" if win.sum() >= MIN_WINNERS else "step successes"
+            n = int(use.sum())
+            log(f"step {k} {st.schema}: {len(ok)} samples, {int(ok.sum())} step successes, "
+                f"{int(win.sum())} winners; training on {n} {label}")
+            if n >= 10:
+                slot = d["slot"]
+                cfg = mdn.MDNConfig(context_dim(slot), param_dim(slot), config.components,
+                                    config.hidden)
+                fitted = fit(d["ctx"][use], d["par"][use], cfg, config.train)
+                key = f"{k}:{slot}"
+                models[key] = fitted
+                metrics[key] = {"n_samples": int(len(ok)), "n_success": int(ok.sum()),
+                                "n_winners": int(win.sum()), "trained_on": label,
+                                **{m: fitted.metrics[m] for m in ("epochs", "best_val_nll",
+                                                                   "n_train", "n_val")}}
+                samplers = ((SlotKind(slot), learned_name(mechanism, k)),)
+        steps.append(Step(st.schema, st.args, samplers))
+    learned = Macro(macro.name, macro.params, tuple(steps))
+    timing = {"induction_s": round(t_ind - t0, 2), "selfplay_s": round(t_sp - t_ind, 2),
+              "training_s": round(time.perf_counter() - t_sp, 2)}
+    checkpoint.save(workdir, models, mechanism, spec.to_dict(),
+                    {"macro": macro_to_json(learned), "metrics": metrics, "timing": timing,
+                     "demo_roles": demo.roles,
+                     "selfplay": {"seeds": list(config.selfplay.seeds),
+                                  "objects": list(config.selfplay.objects)}})
+    log(f"wrote {workdir} ({timing})")
+    return workdir
+
+
+def load_mechanism(directory: str | Path, mechanism: str | None = None,
+                   candidates: int = 8) -> tuple[Macro, dict]:
+    """(macro naming its learned samplers, samplers {name: {SlotKind: Sampler}}) of a
+    checkpoint, for :class:`mjx_tamp.planner.Planner`."""
+    spec = FeatureSpec()
+    models, meta = checkpoint.load(directory, mechanism, spec.to_dict())
+    try:
+        macro = macro_from_json(meta["macro"])
+    except (KeyError, MjxTampError) as exc:
+        raise CheckpointError(f"{directory}: no valid macro in meta.json ({exc})") from exc
+    samplers = {}
+    for key, fitted in models.items():
+        k, slot = key.split(":")
+        name = learned_name(meta["mechanism"], int(k))
+        samplers[name] = {SlotKind(slot): LearnedSampler(slot, fitted, spec, name, candidates)}
+    return macro, samplers
+
+
+def default_checkpoint(mechanism: str) -> Path:
+    return CHECKPOINTS / mechanism
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m learn.train", description=__doc__.split("\n")[0])
+    p.add_argument("--mechanism", required=True, choices=envs.ALL)
+    p.add_argument("--out", type=Path, default=None, help="checkpoint directory")
+    p.add_argument("--data", type=Path, default=None,
+                   help="self-play dataset directory (default out/selfplay/MECHANISM)")
+    p.add_argument("--seeds", type=int, default=12, help="training seeds per object")
+    p.add_argument("--objects", nargs="*", default=None, help="training objects (default all)")
+    p.add_argument("--particles", type=int, default=32)
+    p.add_argument("--epochs", type=int, default=300)
+    args = p.parse_args(argv)
+    sp = selfplay.SelfPlayConfig(
+        seeds=tuple(range(100, 100 + args.seeds)), objects=tuple(args.objects or ()),
+        planner=dataclasses.replace(selfplay.SelfPlayConfig().planner,
+                                    particles=args.particles))
+    cfg = LearnConfig(selfplay=sp, train=dataclasses.replace(LearnConfig().train,
+                                                             epochs=args.epochs))
+    try:
+        train_mechanism(args.mechanism, args.out or default_checkpoint(args.mechanism), cfg,
+                        data_dir=args.data)
+    except MjxTampError as exc:
+        print(f"learn: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
