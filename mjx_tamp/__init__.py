@@ -5,8 +5,8 @@ import os
 # MuJoCo picks its GL backend when first imported; headless EGL unless the user chose another.
 os.environ.setdefault("MUJOCO_GL", "egl")
 # XLA logs a multi-kilobyte warning per executable loaded from the persistent compilation cache
-# (CPU tuning flags it cannot verify); keep errors only.
-os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
+# (CPU tuning flags it cannot verify) at error level; failures still raise Python exceptions.
+os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
 # isort: split
 
