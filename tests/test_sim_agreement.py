@@ -90,7 +90,27 @@ def test_first_variant_rests_and_agrees(env):
     check_variant(env, FIRST[env])
 
 
+@pytest.mark.parametrize("env,variant", [c for c in CASES if FIRST[c[0]] != c[1]])
+def test_every_other_variant_compiles_for_mjx_and_rests(env, variant):
+    """The other variants: MJX accepts the model and native MuJoCo keeps it at rest. Their MJX
+    trajectories (one 20-50 s compile each on this CPU) are compared by the slow test below."""
+    p = envs.make(env, variant, 0)
+    mx = mjx_model(p.scene, SimSettings())
+    assert mx.ngeom == p.scene.model.ngeom
+    model = _spec(p.scene, SimSettings()).compile()
+    d = mujoco.MjData(model)
+    d.qpos[:] = p.state.qpos
+    d.ctrl[:] = _ctrl(p.scene)
+    adr = p.scene.object_qpos_adr[:, None] + np.arange(3)
+    for _ in range(int(round(SECONDS / model.opt.timestep))):
+        mujoco.mj_step(model, d)
+    moved = np.linalg.norm(d.qpos[adr] - p.state.qpos[adr], axis=-1).max() * 1e3
+    assert moved < REST_MM, f"{env}/{variant}: moved {moved:.2f} mm"
+
+
 @pytest.mark.slow
+@pytest.mark.skipif("MJX_TAMP_ALL_VARIANTS" not in __import__("os").environ,
+                    reason="16 MJX compiles (~10 min): set MJX_TAMP_ALL_VARIANTS=1")
 @pytest.mark.parametrize("env,variant", [c for c in CASES if FIRST[c[0]] != c[1]])
 def test_every_other_variant_rests_and_agrees(env, variant):
     check_variant(env, variant)
