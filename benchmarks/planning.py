@@ -121,6 +121,10 @@ def main(argv=None) -> int:
                         backend="mujoco", max_skeletons=8,
                         time_limit_s=300.0 if args.quick else 1200.0)
     rows = []
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    header = {"machine": platform.platform(), "processor": platform.processor(),
+              "date": time.strftime("%Y-%m-%d"), "quick": args.quick,
+              "config": {k: v for k, v in vars(cfg).items() if k != "motion"}}
     for env in args.envs:
         objs = envs.variants(env)[:1] if args.quick else envs.variants(env)
         for obj in objs:
@@ -142,11 +146,9 @@ def main(argv=None) -> int:
                     row["sequential_runs"] = seq
                 rows.append(row)
                 print(json.dumps({k: v for k, v in row.items() if "runs" not in k}), flush=True)
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    header = {"machine": platform.platform(), "processor": platform.processor(),
-              "date": time.strftime("%Y-%m-%d"), "quick": args.quick,
-              "config": {k: v for k, v in vars(cfg).items() if k != "motion"}}
-    (RESULTS / "planning.json").write_text(json.dumps([{"header": header}] + rows, indent=1))
+                # written after every row, so an interrupted run keeps what it measured
+                (RESULTS / "planning.json").write_text(json.dumps([{"header": header}] + rows,
+                                                                  indent=1))
     plot(rows, RESULTS / "planning_samplers.png")
     print(f"\n{'env':<15}{'obj':<13}{'mode':<7}{'success':>8}{'med samples':>12}"
           f"{'p90':>8}{'med wall s':>11}{'seq wall s':>11}")

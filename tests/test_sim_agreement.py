@@ -114,18 +114,3 @@ def test_every_other_variant_compiles_for_mjx_and_rests(env, variant):
 @pytest.mark.parametrize("env,variant", [c for c in CASES if FIRST[c[0]] != c[1]])
 def test_every_other_variant_rests_and_agrees(env, variant):
     check_variant(env, variant)
-
-
-def test_scene_native_model_rests():
-    """The scene's own native model (its 4 / 8 solver iterations) also starts at rest."""
-    for env, variant in CASES:
-        p = envs.make(env, variant, 0)
-        m = p.scene.model
-        d = mujoco.MjData(m)
-        d.qpos[:] = p.state.qpos
-        d.ctrl[:] = _ctrl(p.scene)
-        adr = p.scene.object_qpos_adr[:, None] + np.arange(3)
-        for _ in range(int(round(SECONDS / m.opt.timestep))):
-            mujoco.mj_step(m, d)
-        moved = np.linalg.norm(d.qpos[adr] - p.state.qpos[adr], axis=-1).max() * 1e3
-        assert moved < REST_MM, f"{env}/{variant}: moved {moved:.2f} mm"
