@@ -88,10 +88,13 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         macro, samplers = load_mechanism(args.checkpoint or default_checkpoint(args.env),
                                          args.env, config.candidates)
         macros = [macro]
+    from mjx_tamp.sim.rollout import choose_backend
+
     out = Path(args.out or Path("out") / f"{args.env}_{problem.variant}_s{args.seed}")
+    backend, why = choose_backend(args.backend)
     print(f"solving {args.env} (object {problem.variant}, seed {args.seed}), goal "
           f"{' '.join(sorted(str(a) for a in problem.goal))}; {args.mode} operators, "
-          f"{args.sampler} samplers, backend {args.backend}")
+          f"{args.sampler} samplers, backend {backend.value} ({why})")
     t0 = time.perf_counter()
     result, replay, record = solve_and_record(
         problem.scene, problem.state, problem.goal, macros, config, out, samplers=samplers,
