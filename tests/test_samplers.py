@@ -72,6 +72,15 @@ def resting_pose(shape: Shape, quat_wxyz, lift: float, xy=(0.5, 0.0)) -> Pose:
                 jnp.asarray(np.tile(q, (B, 1)), jnp.float32))
 
 
+def posed_block(xy, half, yaw) -> tuple[Pose, bodies.Boxes]:
+    """A box resting on the table at ``xy`` turned ``yaw``: its pose (B copies) and its box."""
+    centre = [xy[0], xy[1], half[2]]
+    pose = Pose.from_xyz_yaw(jnp.tile(jnp.asarray(centre), (B, 1)), jnp.full((B,), yaw))
+    r = Rotation.from_euler("z", yaw).as_matrix()
+    return pose, bodies.Boxes(jnp.asarray([centre]), jnp.asarray(r[None], jnp.float32),
+                              jnp.asarray([half], jnp.float32))
+
+
 def table_obstacle(extra: bodies.Boxes | None = None) -> bodies.Boxes:
     t = Table()
     centre = [(t.x[0] + t.x[1]) / 2, (t.y[0] + t.y[1]) / 2, -t.thickness / 2]
@@ -262,12 +271,7 @@ def points_below(params, valid, points: jax.Array) -> float:
        yaw=st.floats(-np.pi, np.pi), seed=st.integers(0, 2**16))
 def test_valid_placements_satisfy_the_definition(held, support_half, yaw, seed):
     support = Shape("block", (box(support_half),), mass=1.0)
-    s_pose = Pose.from_xyz_yaw(jnp.tile(jnp.asarray([0.5, 0.0, support_half[2]]), (B, 1)),
-                               jnp.full((B,), yaw))
-    r = Rotation.from_euler("z", yaw).as_matrix()
-    block = bodies.Boxes(jnp.asarray([[0.5, 0.0, support_half[2]]]), jnp.asarray(r[None],
-                                                                                 jnp.float32),
-                         jnp.asarray([support_half], jnp.float32))
+    s_pose, block = posed_block((0.5, 0.0), support_half, yaw)
     cloud = bodies.shape_cloud(held)
     pts = bodies.cloud_subset(cloud, placement.CHECK_POINTS)
     s = placement.sample_placements(jax.random.PRNGKey(seed), cloud, pts,
@@ -292,12 +296,7 @@ def test_valid_placements_satisfy_the_definition(held, support_half, yaw, seed):
        yaw=st.floats(-np.pi, np.pi), seed=st.integers(0, 2**16))
 def test_valid_contacts_satisfy_the_definition(tool, target_half, yaw, seed):
     target = Shape("target", (box(target_half),), mass=0.1)
-    t_pose = Pose.from_xyz_yaw(jnp.tile(jnp.asarray([0.5, 0.1, target_half[2]]), (B, 1)),
-                               jnp.full((B,), yaw))
-    r = Rotation.from_euler("z", yaw).as_matrix()
-    block = bodies.Boxes(jnp.asarray([[0.5, 0.1, target_half[2]]]),
-                         jnp.asarray(r[None], jnp.float32),
-                         jnp.asarray([target_half], jnp.float32))
+    t_pose, block = posed_block((0.5, 0.1), target_half, yaw)
     cloud = bodies.shape_cloud(tool)
     pts = bodies.cloud_subset(cloud, placement.CHECK_POINTS)
     up = jnp.tile(jnp.asarray([0.0, 0.0, 1.0]), (B, 1))

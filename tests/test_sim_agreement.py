@@ -3,13 +3,14 @@ its initial state is at rest in both (1 s of simulation moves no object more tha
 two trajectories agree within 3 mm.
 
 Both use the model the rollouts use (:func:`mjx_tamp.sim.rollout.mjx_model` with the default
-:class:`~mjx_tamp.sim.rollout.SimSettings`; the scene's own ``max_contact_points = 4`` keeps too
-few contacts for MJX, see the module docs there). MJX runs one AOT-compiled ``lax.scan`` of
+:class:`~mjx_tamp.sim.rollout.SimSettings`, i.e. the scene's own solver and contact settings).
+MJX runs one AOT-compiled ``lax.scan`` of
 ``mjx.step`` per variant with the model as a closure constant (as a jit argument, a plain
 unbatched step costs ~30 ms instead of ~0.5 ms here; stepping ``jax.jit(mjx.step)(mx, d)`` from
-Python ~0.8 s a call). The first variant of each
-environment is a fast test; the others are marked slow. Per-variant compile time and one-step
-costs are printed (``pytest -s``).
+Python ~0.8 s a call). The first variant of each environment is compared in every run; the
+others are checked natively and for MJX model conversion, and their MJX trajectories only with
+``MJX_TAMP_ALL_VARIANTS=1``. Per-variant compile time and one-step costs are printed
+(``pytest -s``).
 """
 
 import time

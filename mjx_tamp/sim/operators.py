@@ -28,7 +28,6 @@ rest or ``settle_max_s`` has passed ("briefly dynamic").
 from __future__ import annotations
 
 import dataclasses
-import enum
 
 import numpy as np
 
@@ -44,16 +43,10 @@ from mjx_tamp.robot.control import (
 from mjx_tamp.robot.panda import JOINT_LIMITS
 from mjx_tamp.sim.scene import GRIPPER, Scene
 from mjx_tamp.sim.state import State
+from mjx_tamp.symbolic.operators import OpKind
 
 WAYPOINT_BUCKET = 8
 """Programs are padded to a multiple of this many waypoints, so nearby lengths share a compile."""
-
-
-class OpKind(enum.Enum):
-    MOVE = "move"
-    GRASP = "grasp"
-    PLACE = "place"
-    PUSH = "move-with-contact"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -234,8 +227,8 @@ def push(scene: Scene, start: State, path, push_path, grip=CLOSED, touch=(),
     speeds = np.full(w - 1, timing.speed)
     speeds[path.shape[1]:] = timing.push_speed
     prog = assemble(q, np.repeat(g[:, None], w, 1), speeds, timing.hold_s)
-    return OperatorCall(OpKind.PUSH, start, prog, _touch(scene, touch), None, timing)
+    return OperatorCall(OpKind.MOVE_WITH_CONTACT, start, prog, _touch(scene, touch), None, timing)
 
 
-__all__ = ["WAYPOINT_BUCKET", "OpKind", "OperatorCall", "Timing", "assemble", "grasp", "move",
+__all__ = ["WAYPOINT_BUCKET", "OperatorCall", "Timing", "assemble", "grasp", "move",
            "place", "push"]

@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 
 from mjx_tamp.robot.control import Program, reference_ctrl
-from mjx_tamp.sim.rollout import Limits, physics_model
+from mjx_tamp.sim.rollout import Limits, _at_rest, _consts, physics_model
 from mjx_tamp.sim.scene import Scene
 from mjx_tamp.sim.state import State
 
@@ -38,14 +38,6 @@ class Trajectory:
                           np.concatenate([p.grip for p in parts]), parts[0].dt)
 
 
-def objects_at_rest(scene: Scene, qvel: np.ndarray, limits: Limits = Limits()) -> bool:
-    for adr in scene.object_qvel_adr:
-        if np.linalg.norm(qvel[adr:adr + 3]) > limits.rest_lin_speed or \
-                np.linalg.norm(qvel[adr + 3:adr + 6]) > limits.rest_ang_speed:
-            return False
-    return True
-
-
 def execute(scene: Scene, state: State, program: Program, settle_max_s: float = 1.0,
             limits: Limits = Limits(), data: mujoco.MjData | None = None,
             n_steps: int | None = None) -> tuple[State, Trajectory]:
@@ -61,6 +53,7 @@ def execute(scene: Scene, state: State, program: Program, settle_max_s: float = 
     end = float(np.asarray(program.end))
     n_motion = int(np.ceil(end / dt))
     n_max = n_motion + int(np.ceil(settle_max_s / dt)) if n_steps is None else int(n_steps)
+    consts = _consts(scene, limits)  # the rollout backends' rest test, not a copy of it
     qs, vs, gs = [], [], []
     for i in range(n_max):
         ctrl = reference_ctrl(program, i * dt)
@@ -70,7 +63,7 @@ def execute(scene: Scene, state: State, program: Program, settle_max_s: float = 
         vs.append(d.qvel.copy())
         gs.append(float(ctrl[-1]))
         if n_steps is None and i >= n_motion and i % 10 == 9 and \
-                objects_at_rest(scene, d.qvel, limits):
+                _at_rest(consts, limits, d.qvel, np):
             break
         if not np.all(np.isfinite(d.qpos)):
             break

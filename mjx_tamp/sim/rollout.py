@@ -347,13 +347,13 @@ class SimSettings:
     """Settings applied to a copy of the scene's model by both backends (the collision numerics
     matter to MJX only; the solver iterations to both).
 
-    ``iterations`` / ``ls_iterations``: the scene's 4 / 8 let a pushed 12 cm stick spin up to
-    70 rad/s on contact onset even natively; 10 / 10 removes it (None: the scene's values).
+    ``iterations`` / ``ls_iterations``: override the scene's (10 / 10; at 4 / 8 a pushed 12 cm
+    stick spun up to 70 rad/s on contact onset even natively). None: the scene's values.
 
     ``max_contact_points``: MJX keeps at most this many contacts *per condim group of the whole
     scene* (not per geom pair: ``mujoco/mjx/_src/collision_driver.py``); -1 keeps every contact.
-    The scene's MJCF sets 4, which drops resting contacts (objects sink 6 mm and jitter), so the
-    default here is -1. ``max_geom_pairs``: per geom-type group, only this many nearest pairs are
+    A cap of 4 dropped resting contacts (objects sank 6 mm and jittered), so the scene sets -1.
+    ``max_geom_pairs``: per geom-type group, only this many nearest pairs are
     collided (-1: all). ``None`` leaves the scene's value.
     """
 
