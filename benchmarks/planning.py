@@ -28,7 +28,6 @@ from envs.macros import reference_macro
 from mjx_tamp.planner import Planner, PlannerConfig
 from mjx_tamp.sim.cache import enable_compilation_cache
 from mjx_tamp.symbolic import (
-    abstract,
     basis_schemas,
     ground_all,
     object_types,
@@ -56,7 +55,7 @@ def sequential(problem, mode: str, cfg: PlannerConfig, max_skeletons: int = 8) -
     basis = basis_schemas()
     ops = ground_all(list(basis.values()) + [m.to_schema(basis) for m in macros],
                      object_types(problem.scene))
-    init = symbolic_state(abstract(problem.scene, problem.state)[0])
+    init = symbolic_state(planner.initial_atoms(problem.state))
     skels = []
     for s in skeletons(init, problem.goal, ops, cfg.max_skeleton_length):
         skels.append(s)

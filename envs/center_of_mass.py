@@ -20,6 +20,15 @@ def pillar(name: str, half) -> Shape:
     return Shape(name, (box(half),), mass=1.0, friction=0.7, rgba=(0.35, 0.35, 0.4, 1.0))
 
 
+def block_and_stand(variant: str, block_xy, stand_xy) -> tuple[Slot, tuple[Placed, ...]]:
+    """The small block, the stand, and the slot of the object on the stand."""
+    top = 2 * STAND_HALF[2]
+    # On the stand the object may only shift as far as keeps its centre of mass over it.
+    obj = Slot(variant, variant, xy=stand_xy, support_z=top, jitter_xy=(0.01, 0.01))
+    return obj, (Placed("block", pillar("block", BLOCK_HALF), (*block_xy, BLOCK_HALF[2])),
+                 Placed("stand", pillar("stand", STAND_HALF), (*stand_xy, STAND_HALF[2])))
+
+
 class CenterOfMassEnv(MechanismEnv):
     name = "center_of_mass"
     variants = ("plate", "calculator", "document")
@@ -27,12 +36,7 @@ class CenterOfMassEnv(MechanismEnv):
     description = "place an object on a small block so it stays after release"
 
     def layout(self, variant: str, config: EnvConfig) -> Layout:
-        top = 2 * STAND_HALF[2]
-        # On the stand the object may only shift as far as keeps its centre of mass over it.
-        slots = (Slot(variant, variant, xy=STAND_XY, support_z=top, jitter_xy=(0.01, 0.01)),)
-        fixtures = (
-            Placed("block", pillar("block", BLOCK_HALF), (*BLOCK_XY, BLOCK_HALF[2])),
-            Placed("stand", pillar("stand", STAND_HALF), (*STAND_XY, STAND_HALF[2])),
-        )
+        obj, fixtures = block_and_stand(variant, BLOCK_XY, STAND_XY)
+        slots = (obj,)
         return Layout(slots, fixtures, frozenset({on(variant, "block"), hand_empty()}),
                       {"object": variant, "block": "block"})

@@ -94,10 +94,10 @@ def _far_end_tipped() -> np.ndarray:
     return _contact(-a) + far * np.array([np.cos(a), -np.sin(a)])
 
 
-def fence_x() -> float:
+def fence_x(gap: float = FENCE_GAP) -> float:
     """x of the fence's inner face."""
     far = 2 * BOARD_HALF[0] - pivot_distance()
-    return float(_contact(REST_PITCH)[0] + far * np.cos(REST_PITCH) + FENCE_GAP)
+    return float(_contact(REST_PITCH)[0] + far * np.cos(REST_PITCH) + gap)
 
 
 def stop() -> Shape:
@@ -159,6 +159,50 @@ def board_pose() -> tuple[float, float]:
     return float(centre[0]), float(centre[1])
 
 
+GUIDE_GAP = 0.008  # between each side of the board and its guide
+GUIDE_RISE = 0.012  # the guides' tops above the resting board's top face
+GUIDE_HALF_Y = 0.005
+GUIDED_FENCE_GAP = 0.01  # less than a finger (1.8 cm): no push from behind the far end
+
+
+def guides() -> Shape:
+    """Two rails along the board's sides, from the rest to the fence (frame origin on the table
+    midway between them, at the rest's x): with a fence closer behind the far end, they keep a
+    push from sliding the board off its rig, and leave its near end, which overhangs the rest,
+    free for the hand."""
+    bx, bz = board_pose()
+    top = bz + BOARD_HALF[2] + GUIDE_RISE
+    length = fence_x(GUIDED_FENCE_GAP) - rest_x()
+    off = BOARD_HALF[1] + GUIDE_GAP + GUIDE_HALF_Y
+    rails = tuple(box((length / 2, GUIDE_HALF_Y, top / 2), pos=(length / 2, s * off, top / 2))
+                  for s in (-1.0, 1.0))
+    # A kerb just before the near end, below where the tipped end rises (11.5 cm), so that
+    # the board cannot be dragged toward the robot either.
+    near = bx - BOARD_HALF[0] - rest_x()
+    kerb = box((GUIDE_HALF_Y, off + GUIDE_HALF_Y, top / 2),
+               pos=(near - GUIDE_GAP - GUIDE_HALF_Y, 0.0, top / 2))
+    return Shape("guides", (*rails, kerb), mass=1.0, friction=0.8, rgba=(0.35, 0.35, 0.4, 1.0))
+
+
+def lever_rig(y: float, guided: bool = False) -> tuple[Slot, tuple[Placed, ...]]:
+    """The board's slot and the fulcrum, rest and stop, the rig centred on the line ``y``;
+    ``guided`` adds side rails (and narrows the board's jitter to fit between them)."""
+    bx, bz = board_pose()
+    jitter = dict(jitter_xy=(BOARD_JITTER_X, BOARD_JITTER_Y))
+    if guided:
+        jitter = dict(jitter_xy=(BOARD_JITTER_X, 0.003), jitter_yaw=float(np.deg2rad(1.0)))
+    # A negative pitch raises the board's far (+x) end.
+    board = Slot("board", "board", xy=(bx, y), tilt=(0.0, -REST_PITCH), z=bz + 0.0005,
+                 **jitter)
+    gap = GUIDED_FENCE_GAP if guided else FENCE_GAP
+    fixtures = (Placed("fulcrum", fulcrum(), (FULCRUM_X, y, 0.0)),
+                Placed("rest", rest(), (rest_x(), y, 0.0)),
+                Placed("stop", stop(), (fence_x(gap), y, 0.0)))
+    if guided:
+        fixtures += (Placed("guides", guides(), (rest_x(), y, 0.0)),)
+    return board, fixtures
+
+
 class LeverEnv(MechanismEnv):
     name = "lever"
     variants = ("box", "spoon", "dipper", "walnut")
@@ -166,15 +210,7 @@ class LeverEnv(MechanismEnv):
     description = "place a heavy object on the board's raised end so the other end lifts clear"
 
     def layout(self, variant: str, config: EnvConfig) -> Layout:
-        bx, bz = board_pose()
-        # A negative pitch raises the board's far (+x) end.
-        slots = (
-            Slot("board", "board", xy=(bx, 0.0), tilt=(0.0, -REST_PITCH), z=bz + 0.0005,
-                 jitter_xy=(BOARD_JITTER_X, BOARD_JITTER_Y)),
-            Slot(variant, variant, xy=(0.4, -0.3)),
-        )
-        fixtures = (Placed("fulcrum", fulcrum(), (FULCRUM_X, 0.0, 0.0)),
-                    Placed("rest", rest(), (rest_x(), 0.0, 0.0)),
-                    Placed("stop", stop(), (fence_x(), 0.0, 0.0)))
+        board, fixtures = lever_rig(0.0)
+        slots = (board, Slot(variant, variant, xy=(0.4, -0.3)))
         return Layout(slots, fixtures, frozenset({holding("board")}),
                       {"board": "board", "weight": variant, "fulcrum": "fulcrum"})

@@ -27,6 +27,16 @@ def tunnel() -> Shape:
     ), mass=2.0, friction=0.5, rgba=(0.45, 0.6, 0.45, 1.0))
 
 
+def tunnel_with_target(xy: tuple[float, float], model: str = "cube") -> tuple[Slot, Placed]:
+    """The tunnel at ``xy`` and the slot of the 5 cm cube ``target`` (object ``model``) inside
+    it."""
+    # Inside the tunnel the cube can only move as far as the walls allow: turned by 10 degrees
+    # and shifted by 5 mm its corners stay 1 mm clear of them.
+    target = Slot("target", model, xy=xy, jitter_xy=(0.005, 0.02),
+                  jitter_yaw=float(np.deg2rad(10.0)))
+    return target, Placed("tunnel", tunnel(), (xy[0], xy[1], 0.0))
+
+
 class PokeEnv(MechanismEnv):
     name = "poke"
     variants = ("wooden_stick", "spatula", "spoon")
@@ -34,13 +44,8 @@ class PokeEnv(MechanismEnv):
     description = "poke a target out of a tunnel with a tool, then grasp it"
 
     def layout(self, variant: str, config: EnvConfig) -> Layout:
-        slots = (
-            Slot(variant, variant, xy=(0.42, -0.25)),
-            # Inside the tunnel the cube can only move as far as the walls allow: turned by 10
-            # degrees and shifted by 5 mm its corners stay 1 mm clear of them.
-            Slot("target", "cube", xy=TUNNEL_XY, jitter_xy=(0.005, 0.02),
-                 jitter_yaw=float(np.deg2rad(10.0))),
-        )
-        fixtures = (Placed("tunnel", tunnel(), (TUNNEL_XY[0], TUNNEL_XY[1], 0.0)),)
+        target, tunnel_ = tunnel_with_target(TUNNEL_XY)
+        slots = (Slot(variant, variant, xy=(0.42, -0.25)), target)
+        fixtures = (tunnel_,)
         return Layout(slots, fixtures, frozenset({holding("target")}),
                       {"tool": variant, "target": "target", "tunnel": "tunnel"})

@@ -47,6 +47,10 @@ def slope() -> Shape:
     ), mass=2.0, friction=OBJECT_FRICTION, rgba=(0.5, 0.55, 0.65, 1.0))
 
 
+def slope_at(xy: tuple[float, float]) -> Placed:
+    return Placed("slope", slope(), (*xy, slope_centre_z()))
+
+
 class SlopeBlockerEnv(MechanismEnv):
     name = "slope_blocker"
     variants = ("wooden_stick", "l_stick", "spoon")
@@ -58,6 +62,6 @@ class SlopeBlockerEnv(MechanismEnv):
             Slot(variant, variant, xy=(0.35, -0.28)),
             Slot("cube", "slider", xy=(0.55, -0.2)),
         )
-        fixtures = (Placed("slope", slope(), (*SLOPE_XY, slope_centre_z())),)
+        fixtures = (slope_at(SLOPE_XY),)
         return Layout(slots, fixtures, frozenset({on("cube", "slope"), hand_empty()}),
                       {"blocker": variant, "object": "cube", "slope": "slope"})

@@ -31,6 +31,7 @@ class SelfPlayConfig:
     objects: tuple[str, ...] = ()  # training variants; default: all of the environment's
     planner: PlannerConfig = PlannerConfig(particles=32, candidates=8, rounds=4, budget=3000,
                                            backend="mujoco", collect_all=True)
+    max_attempts: int = 8
 
     def __post_init__(self):
         if not self.seeds:
@@ -78,10 +79,19 @@ def collect(mechanism: str, macro: Macro, demo_roles: dict[str, str], out: str |
             r["ok"].append(np.asarray(ok))
             r["id"].append(np.asarray(ids))
 
-        planner = Planner(problem.scene, dataclasses.replace(config.planner, seed=seed),
-                          recorder=record)
+        cfg = dataclasses.replace(config.planner, seed=seed)
+        planner = Planner(problem.scene, cfg, recorder=record)
         op = bind_macro(macro, demo_roles, problem.roles)
-        result = planner.solve_skeleton(problem.state, problem.goal, [op], [macro])
+        result, rolled, idle = None, 0, 0
+        # Like the planner's round-robin: a skeleton that dies at a step is retried with fresh
+        # samples until it reaches the goal or the budget is spent.
+        for attempt in range(config.max_attempts):
+            result = planner.solve_skeleton(problem.state, problem.goal, [op], [macro],
+                                            attempt=attempt, budget=cfg.budget - rolled)
+            rolled += result.rolled_out
+            idle = idle + 1 if result.rolled_out == 0 else 0
+            if result.success or rolled >= cfg.budget or idle >= 3:
+                break
         winners = set(result.success_ids)
         arrays = {}
         for k, r in rows.items():
@@ -91,12 +101,12 @@ def collect(mechanism: str, macro: Macro, demo_roles: dict[str, str], out: str |
             arrays[f"ok{k}"] = np.concatenate(r["ok"])
             arrays[f"win{k}"] = np.isin(ids, list(winners))
         head = {"mechanism": mechanism, "obj": obj, "seed": seed, "solved": result.success,
-                "rolled_out": result.rolled_out,
+                "rolled_out": rolled, "attempts": attempt + 1,
                 "slots": {str(k): r["slot"] for k, r in rows.items()}}
         np.savez_compressed(path, header=np.array(json.dumps(head)), **arrays)
         if progress:
-            progress(f"{obj} seed {seed}: solved={result.success}, {result.rolled_out} rolled "
-                     f"out")
+            progress(f"{obj} seed {seed}: solved={result.success}, {rolled} rolled out in "
+                     f"{attempt + 1} attempts")
     return files
 
 

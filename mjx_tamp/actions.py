@@ -194,6 +194,23 @@ class Proposer:
         call = call_args["make"](start, paths, keep)
         return Proposal(call, parent[keep], {k: v[keep] for k, v in values.items()}, stats)
 
+    def graspable(self, key: jax.Array, state: State, objects, sampler: Sampler,
+                  particles: int = 64) -> tuple[str, ...]:
+        """The ``objects`` of which some grasp drawn by ``sampler`` in ``state`` (one state)
+        passes the cheap checks (sampler validity, IK, approach path)."""
+        from mjx_tamp.symbolic.operators import basis_schemas, ground_op
+
+        states = State(np.repeat(np.asarray(state.qpos)[None], particles, 0),
+                       np.repeat(np.asarray(state.qvel)[None], particles, 0))
+        grasp = basis_schemas()["grasp"]
+        out = []
+        for i, obj in enumerate(objects):
+            prop = self.propose(jax.random.fold_in(key, i), ground_op(grasp, (obj,)), states,
+                                {SlotKind.GRASP: sampler}, SampleCounter(), particles)
+            if prop.call is not None:
+                out.append(obj)
+        return tuple(out)
+
     # -- one builder per operator: (args for the call, ok mask, slot values, allowed bodies) --
 
     def _grasp(self, k_ik, _k, op, roles, params, qpos, q_now):

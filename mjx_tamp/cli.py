@@ -18,15 +18,18 @@ from mjx_tamp.errors import MjxTampError
 def _cmd_envs(args: argparse.Namespace) -> int:
     import envs
 
-    rows = [(name, envs.get(name)) for name in envs.ALL]
+    rows = [(name, envs.get(name)) for name in envs.TASKS]
     if args.json:
         print(json.dumps({n: {"variants": list(e.variants), "role": e.variant_role,
-                              "description": e.description} for n, e in rows}, indent=2))
+                              "description": e.description,
+                              "mechanisms": list(envs.mechanisms_of(n))} for n, e in rows},
+                         indent=2))
         return 0
     width = max(len(n) for n, _ in rows)
     for name, env in rows:
         print(f"{name:<{width}}  {env.variant_role:<7} {', '.join(env.variants)}")
-        print(f"{'':<{width}}  {env.description}")
+        extra = f" ({' + '.join(envs.mechanisms_of(name))})" if name in envs.COMPOSITES else ""
+        print(f"{'':<{width}}  {env.description}{extra}")
     return 0
 
 
@@ -70,24 +73,25 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _cmd_solve(args: argparse.Namespace) -> int:
     import envs
-    from envs.macros import reference_macro
+    from learn.library import mechanism_macros
     from mjx_tamp.planner import PlannerConfig
     from mjx_tamp.solve import solve_and_record
 
     problem = envs.make(args.env, args.obj, args.seed)
-    macros = [reference_macro(args.env)] if args.mode == "macro" else []
-    samplers = None
     config = PlannerConfig(particles=args.particles, budget=args.budget, backend=args.backend,
-                           seed=args.seed, rounds=args.rounds)
-    if args.sampler == "learned":
-        from learn.train import default_checkpoint, load_mechanism
-
-        if args.mode != "macro":
-            raise MjxTampError("--sampler learned needs --mode macro: the learned samplers "
-                               "belong to the mechanism's macro")
-        macro, samplers = load_mechanism(args.checkpoint or default_checkpoint(args.env),
-                                         args.env, config.candidates)
-        macros = [macro]
+                           seed=args.seed, rounds=args.rounds,
+                           max_skeleton_length=args.max_length)
+    if args.sampler == "learned" and args.mode != "macro":
+        raise MjxTampError("--sampler learned needs --mode macro: the learned samplers "
+                           "belong to the mechanisms' macros")
+    if args.checkpoint and args.env in envs.COMPOSITES:
+        raise MjxTampError("--checkpoint names one mechanism's checkpoint; a composite task "
+                           "loads the shipped checkpoints of all six")
+    macros, samplers = [], None
+    if args.mode == "macro":
+        ckpt = {args.env: args.checkpoint} if args.checkpoint else None
+        macros, samplers = mechanism_macros(args.env, args.sampler == "learned",
+                                            config.candidates, ckpt)
     from mjx_tamp.sim.rollout import choose_backend
 
     out = Path(args.out or Path("out") / f"{args.env}_{problem.variant}_s{args.seed}")
@@ -131,13 +135,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--obj", default=None)
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--mode", choices=("macro", "basis"), default="macro",
-                   help="plan with the environment's mechanism macro or basis operators only")
+                   help="plan with the environment's mechanism macro (all six mechanisms for a "
+                        "composite task) or basis operators only")
     s.add_argument("--sampler", choices=("generic", "learned"), default="generic")
     s.add_argument("--checkpoint", default=None,
                    help="learned-sampler checkpoint directory (default: the shipped one)")
     s.add_argument("--backend", choices=("auto", "mjx", "mujoco"), default="auto")
     s.add_argument("--particles", type=int, default=64)
     s.add_argument("--rounds", type=int, default=6)
+    s.add_argument("--max-length", type=int, default=4,
+                   help="longest skeleton searched (operators; a macro counts as one)")
     s.add_argument("--budget", type=int, default=20_000, help="rolled-out samples")
     s.add_argument("--out", default=None)
     s.set_defaults(func=_cmd_solve)

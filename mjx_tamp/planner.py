@@ -41,7 +41,10 @@ from mjx_tamp.symbolic import (
     basis_schemas,
     ground_all,
     ground_op,
+    macro_parts,
     object_types,
+    planning_atoms,
+    reachable,
     skeletons,
     symbolic_state,
 )
@@ -72,6 +75,7 @@ class PlannerConfig:
     time_limit_s: float = 1200.0
     max_skeleton_length: int = 4
     max_skeletons: int = 8
+    macro_parts: bool = True  # offer the macros' prefixes and suffixes as operators too
     backend: str = "auto"
     seed: int = 0
     motion: Motion = Motion()
@@ -166,10 +170,38 @@ def expand(op: GroundOp, macros: Mapping[str, Macro], basis: Mapping[str, Schema
     return out
 
 
+def _distinct(gen, init: frozenset[Atom], macros: Mapping[str, Macro],
+              basis: Mapping[str, Schema]):
+    """The skeletons of ``gen`` worth a continuous search, judged on their basis steps: steps
+    and samplers different from every earlier skeleton's (a macro's prefix followed by its last
+    step is the macro itself), no step repeated back to back, and a step that changes no atom
+    followed by one that acts on what it moved (the search's own rule, inside macros too)."""
+    from mjx_tamp.symbolic.search import movables
+
+    seen = set()
+    for skel in gen:
+        steps = [s for o in skel for s in expand(o, macros, basis)]
+        sig = tuple((str(op), tuple(sorted((k.value, v) for k, v in names.items())))
+                    for op, names in steps)
+        if sig in seen:
+            continue
+        seen.add(sig)
+        state, ok = init, True
+        for (op, _), (nxt, _) in zip(steps, steps[1:] + [(None, None)], strict=True):
+            after = op.apply(state)
+            if nxt is not None and (str(nxt) == str(op) or (
+                    after == state and not set(movables(op)) & set(nxt.args))):
+                ok = False
+                break
+            state = after
+        if ok:
+            yield skel
+
+
 def _effects_hold(op: GroundOp, before: frozenset[Atom], after: frozenset[Atom],
                   q_before: np.ndarray, q_after: np.ndarray, scene: Scene) -> bool:
     now = symbolic_state(after)
-    if not op.add <= now:
+    if not op.add - planning_atoms(op.add) <= now:
         return False
     expected = op.apply(symbolic_state(before))
     grip = (Pred.HOLDING, Pred.HAND_EMPTY)
@@ -214,12 +246,21 @@ class Planner:
         table = self.samplers[name]
         return name, (table[slot] if slot in table else self.samplers[GENERIC][slot])
 
+    def initial_atoms(self, init: State) -> frozenset[Atom]:
+        """The atoms of ``init``: observed ones, and ``graspable`` for the reachable objects of
+        which a generic grasp passes the cheap checks."""
+        from mjx_tamp.symbolic import abstract, graspable
+
+        atoms = abstract(self.scene, init)[0]
+        near = [o for o in self.scene.object_names if reachable(o) in atoms]
+        key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed), 7919)
+        ok = self.proposer.graspable(key, init, near, self.samplers[GENERIC][SlotKind.GRASP])
+        return atoms | {graspable(o) for o in ok}
+
     def solve(self, init: State, goal: frozenset[Atom], macros: Sequence[Macro] = (),
               progress: Callable[[str], None] | None = None) -> PlanResult:
         """Searches for a plan from ``init`` (single state) to ``goal`` with the basis operators
         and ``macros``."""
-        from mjx_tamp.symbolic import abstract
-
         cfg = self.config
         t0 = time.perf_counter()
         init = State(np.asarray(init.qpos, np.float64).reshape(-1),
@@ -227,7 +268,9 @@ class Planner:
         if init.qpos.shape != (self.scene.nq,):
             raise PlanningError(f"the initial state must have qpos ({self.scene.nq},), got "
                                 f"{init.qpos.shape}")
-        atoms0 = abstract(self.scene, init)[0]
+        atoms0 = self.initial_atoms(init)
+        if cfg.macro_parts:
+            macros = list(macros) + [p for m in macros for p in macro_parts(m, self.basis)]
         macro_map = {m.name: m for m in macros}
         schemas = list(self.basis.values()) + [m.to_schema(self.basis) for m in macros]
         ops = ground_all(schemas, object_types(self.scene))
@@ -239,7 +282,9 @@ class Planner:
         failure = Failure.NO_SKELETON
         # The first max_skeletons skeletons, shortest first, each searched in turn; when all
         # have failed the round starts again with fresh samples until the budget is spent.
-        gen = skeletons(symbolic_state(atoms0), goal, ops, cfg.max_skeleton_length)
+        s0 = symbolic_state(atoms0)
+        gen = _distinct(skeletons(s0, goal, ops, cfg.max_skeleton_length), s0, macro_map,
+                        self.basis)
         found: list = []
         j = 0
         while True:
@@ -286,20 +331,23 @@ class Planner:
                           counter.as_dict(), rolled, time.perf_counter() - t0)
 
     def solve_skeleton(self, init: State, goal: frozenset[Atom], skeleton: Sequence[GroundOp],
-                       macros: Sequence[Macro] = (), progress: Callable[[str], None] | None = None
-                       ) -> PlanResult:
-        """Continuous search on one given skeleton (self-play runs a mechanism this way)."""
-        from mjx_tamp.symbolic import abstract
-
+                       macros: Sequence[Macro] = (), progress: Callable[[str], None] | None = None,
+                       attempt: int = 0, budget: int | None = None) -> PlanResult:
+        """Continuous search on one given skeleton (self-play runs a mechanism this way).
+        ``attempt`` varies the random stream between retries; ``budget`` (default the
+        config's) bounds this call's rolled-out samples."""
         t0 = time.perf_counter()
         init = State(np.asarray(init.qpos, np.float64).reshape(-1),
                      np.asarray(init.qvel, np.float64).reshape(-1))
-        atoms0 = abstract(self.scene, init)[0]
+        atoms0 = self.initial_atoms(init)
         macro_map = {m.name: m for m in macros}
         steps = [s for op in skeleton for s in expand(op, macro_map, self.basis)]
         counter, stats = SampleCounter(), []
-        out, rolled, why = self._continuous(jax.random.PRNGKey(self.config.seed), init, atoms0,
-                                            goal, steps, counter, stats, 0, t0, progress)
+        key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed), attempt)
+        spent = self.config.budget - (self.config.budget if budget is None else budget)
+        out, rolled, why = self._continuous(key, init, atoms0, goal, steps, counter, stats,
+                                            spent, t0, progress)
+        rolled -= spent
         names = [str(o) for o in skeleton]
         if out is not None:
             return PlanResult(True, None, "solved", names, out[0], out[1], [stats], [names],
@@ -320,7 +368,9 @@ class Planner:
             sname, sampler = self._samplers_for(names, slot)
             st = OpStats(str(op), sname)
             stats.append(st)
-            ready = np.array([op.pre <= symbolic_state(a) for a in atoms])
+            # planning-only atoms guide the skeleton search; here the step's own checks decide
+            need = op.pre - planning_atoms(op.pre)
+            ready = np.array([need <= symbolic_state(a) for a in atoms])
             if not ready.any():
                 return None, rolled, None
             last = k == len(steps) - 1
@@ -363,7 +413,8 @@ class Planner:
                 for i in np.flatnonzero(good):
                     p = int(parents[i])
                     surv_states.append((end_q[i], np.asarray(res.state.qvel)[i]))
-                    surv_atoms.append(res.atoms[i])
+                    surv_atoms.append(res.atoms[i] | planning_atoms(
+                        op.apply(symbolic_state(atoms[p]))))
                     values = {kk: np.asarray(v[i]).round(6).tolist()
                               for kk, v in prop.values.items()}
                     records.append((int(rec_idx[p]), StepPlan(str(op), op.schema.name, op.args,

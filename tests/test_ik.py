@@ -97,6 +97,25 @@ def test_hook_target_is_out_of_reach_until_pulled_closer(hook):
     assert np.all(np.asarray(near.ok)), "25 cm closer the target should be reachable"
 
 
+def test_top_down_reach_is_what_the_reachable_atom_assumes():
+    """panda.REACH: top-down hand poses at table height are found within it, in some heading,
+    along several directions, and in none 5 cm beyond it."""
+    from scipy.spatial.transform import Rotation
+
+    quats = Rotation.from_euler("xyz", [[np.pi, 0.0, y] for y in np.linspace(0, np.pi, 8,
+                                                                            endpoint=False)])
+    wxyz = np.roll(quats.as_quat(), 1, axis=1)
+    for ang in np.deg2rad([-45.0, 0.0, 45.0]):
+        found = []
+        for r in (panda.REACH - 0.02, panda.REACH + 0.05):
+            pos = np.tile([r * np.cos(ang), r * np.sin(ang), 0.03], (len(wxyz), 1))
+            res = ik.solve_ik(jax.random.PRNGKey(0), Pose(jnp.asarray(pos, jnp.float32),
+                                                         jnp.asarray(wxyz, jnp.float32)),
+                              config=CONFIG)
+            found.append(bool(np.asarray(res.ok).any()))
+        assert found == [True, False], (np.rad2deg(ang), found)
+
+
 def test_bad_input_raises():
     with pytest.raises(ParameterError):
         ik.solve_ik(jax.random.PRNGKey(0), Pose(jnp.zeros((0, 3)), jnp.zeros((0, 4))))

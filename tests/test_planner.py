@@ -42,16 +42,26 @@ def test_a_goal_no_skeleton_reaches_fails_at_once():
 
 
 def test_an_unreachable_target_ends_with_a_reason_not_a_hang():
-    # basis operators only and a one-step bound: the only skeleton grasps the target directly,
-    # which lies beyond the arm's reach
+    # basis operators only and a one-step bound: the target lies beyond the arm's reach, so no
+    # grasp of it is applicable and no skeleton exists without the tool
     problem = envs.make("hook", None, 0)
     cfg = dataclasses.replace(CONFIG, max_skeleton_length=1, rounds=2, budget=200)
     result = Planner(problem.scene, cfg).solve(problem.state, problem.goal)
     assert not result.success
+    assert result.failure is Failure.NO_SKELETON and result.rolled_out == 0
+    assert "no skeleton" in result.message
+
+
+def test_a_spent_budget_ends_with_the_operator_named():
+    # the flat plate: the first skeleton pushes it toward graspability; one round and a budget
+    # of 40 samples cannot finish it
+    problem = envs.make("edge", None, 0)
+    cfg = dataclasses.replace(CONFIG, max_skeleton_length=2, rounds=1, budget=40)
+    result = Planner(problem.scene, cfg).solve(problem.state, problem.goal)
+    assert not result.success
     assert result.failure in (Failure.EXHAUSTED, Failure.BUDGET)
-    assert {tuple(t) for t in result.skeletons_tried} == {("grasp(target)",)}
-    assert "grasp(target)" in result.message
-    assert result.accounting[0][0].ik_rejected + result.accounting[0][0].sampler_rejected > 0
+    assert result.skeletons_tried[0] == ["push(plate, table)", "grasp(plate)"]
+    assert "operator" in result.message
 
 
 def test_bad_input_is_refused():

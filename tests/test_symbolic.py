@@ -13,8 +13,8 @@ from mjx_tamp.symbolic import (
     ObjType,
     Pred,
     Step,
-    abstract,
     basis_schemas,
+    graspable,
     ground_all,
     h_add,
     h_max,
@@ -23,6 +23,7 @@ from mjx_tamp.symbolic import (
     holding,
     object_types,
     on,
+    reachable,
     skeletons,
     symbolic_state,
 )
@@ -40,23 +41,26 @@ def replay(init, path):
     return state
 
 
+REACH = frozenset({reachable("a"), reachable("b"), graspable("a"), graspable("b")})
+
+
 def test_strips_semantics_with_wildcard_deletes():
     ops = {str(o): o for o in ground_all(BASIS.values(), TOY_OBJECTS)}
-    s0 = frozenset({hand_empty(), on("a", "table"), on("b", "table")})
+    s0 = frozenset({hand_empty(), on("a", "table"), on("b", "table")}) | REACH
     grasp = ops["grasp(a)"]
     assert grasp.applicable(s0)
     s1 = grasp.apply(s0)
-    assert s1 == frozenset({holding("a"), on("b", "table")})
+    assert s1 == frozenset({holding("a"), on("b", "table")}) | REACH
     assert not ops["grasp(b)"].applicable(s1)
     s2 = ops["place(a, b)"].apply(s1)
-    assert s2 == frozenset({hand_empty(), on("a", "b"), on("b", "table")})
+    assert s2 == frozenset({hand_empty(), on("a", "b"), on("b", "table")}) | REACH
     # no object is its own support, and grounding never binds two roles to one movable
     assert "place(a, a)" not in ops and "move-with-contact(a, a, table)" not in ops
 
 
 @pytest.mark.parametrize("heuristic", [h_zero, h_max, h_add])
 def test_toy_stack_finds_the_shortest_skeleton_first(heuristic):
-    s0 = frozenset({hand_empty(), on("a", "table"), on("b", "table")})
+    s0 = frozenset({hand_empty(), on("a", "table"), on("b", "table")}) | REACH
     goal = frozenset({on("a", "b"), hand_empty()})
     ops = ground_all([BASIS["grasp"], BASIS["place"]], TOY_OBJECTS)
     first = next(skeletons(s0, goal, ops, max_length=4, heuristic=heuristic))
@@ -64,7 +68,7 @@ def test_toy_stack_finds_the_shortest_skeleton_first(heuristic):
 
 
 def test_skeletons_come_shortest_first_and_are_applicable():
-    s0 = frozenset({hand_empty(), on("a", "table"), on("b", "table")})
+    s0 = frozenset({hand_empty(), on("a", "table"), on("b", "table")}) | REACH
     goal = frozenset({on("a", "b"), on("b", "table")})
     ops = ground_all(BASIS.values(), TOY_OBJECTS)
     paths = list(itertools.islice(skeletons(s0, goal, ops, max_length=4), 50))
@@ -72,6 +76,19 @@ def test_skeletons_come_shortest_first_and_are_applicable():
     for p in paths:
         assert goal <= replay(s0, p)
     assert len(set(paths)) == len(paths)
+
+
+def test_an_object_out_of_reach_is_first_pulled_in_with_a_tool():
+    s0 = frozenset({hand_empty(), on("a", "table"), on("b", "table"), reachable("a"),
+                    graspable("a")})
+    goal = frozenset({holding("b")})
+    ops = ground_all(BASIS.values(), TOY_OBJECTS)
+    paths = list(itertools.islice(skeletons(s0, goal, ops, max_length=4), 20))
+    assert [str(o) for o in paths[0]] == ["grasp(a)", "move-with-contact(a, b, table)",
+                                          "place(a, table)", "grasp(b)"]
+    assert all(len(p) == 4 for p in paths)  # nothing shorter grasps what is out of reach
+    for p in paths:
+        assert goal <= replay(s0, p)
 
 
 def test_unreachable_goal_yields_nothing():
@@ -85,8 +102,16 @@ def test_unreachable_goal_yields_nothing():
 
 def test_macro_composes_its_steps():
     hook = reference_macro("hook").to_schema(BASIS)
-    assert set(map(str, hook.pre)) == {"(hand-empty)", "(on ?target ?support)"}
-    assert set(map(str, hook.add)) == {"(on ?tool ?support)", "(holding ?target)"}
+    assert set(map(str, hook.pre)) == {"(hand-empty)", "(on ?target ?support)",
+                                       "(reachable ?tool)", "(graspable ?tool)"}
+    assert set(map(str, hook.add)) == {"(on ?tool ?support)", "(holding ?target)",
+                                       "(reachable ?target)", "(reachable ?tool)",
+                                       "(graspable ?target)", "(graspable ?tool)"}
+    # what the mechanism itself brings about is not asked of its user: the lever's board
+    # need not be graspable beforehand, its weight must
+    lever = reference_macro("lever").to_schema(BASIS)
+    assert "(graspable ?weight)" in set(map(str, lever.pre))
+    assert "(graspable ?board)" not in set(map(str, lever.pre))
     bad = Macro("bad", (("?o", ObjType.MOVABLE), ("?s", ObjType.SUPPORT)),
                 (Step("grasp", ("?o",)), Step("push", ("?o", "?s"))))
     with pytest.raises(ConfigError, match="earlier step deletes"):
@@ -106,21 +131,45 @@ EXPECTED = {
     "center_of_mass": "center_of_mass(plate, block)",
     "slope_blocker": "slope_blocker(wooden_stick, cube, slope)",
 }
-# The shortest skeleton of basis operators only.
+# The shortest skeleton of basis operators only: what the symbolic layer knows (a push may make
+# its target graspable; a tool may bring its target within reach), not what physics allows.
 EXPECTED_BASIS = {
-    "edge": ["grasp(plate)"],
-    "hook": ["grasp(target)"],
-    "lever": ["grasp(board)"],
-    "poke": ["grasp(target)"],
+    "edge": ["push(plate, table)", "grasp(plate)"],
+    "hook": ["grasp(l_stick)", "move-with-contact(l_stick, target, table)",
+             "place(l_stick, table)", "grasp(target)"],
+    "lever": ["push(board, fulcrum)", "grasp(board)"],
+    "poke": ["push(target, table)", "grasp(target)"],
     "center_of_mass": ["grasp(plate)", "place(plate, block)"],
     "slope_blocker": ["grasp(cube)", "place(cube, slope)"],
 }
 
 
+@pytest.fixture(scope="module")
+def initial_atoms():
+    from mjx_tamp.planner import Planner
+
+    out = {}
+    for name in envs.ALL:
+        p = envs.make(name)
+        out[name] = (p, symbolic_state(Planner(p.scene).initial_atoms(p.state)))
+    return out
+
+
+def test_graspable_holds_where_a_generic_grasp_passes_the_checks(initial_atoms):
+    def held(name):
+        return {a.args[0] for a in initial_atoms[name][1] if a.pred is Pred.GRASPABLE}
+
+    assert held("edge") == set()  # flat on the table
+    assert held("hook") == {"l_stick"}  # the target is out of reach
+    assert held("lever") == {"box"}  # the resting board
+    assert held("poke") == {"wooden_stick"}  # the cube in the tunnel
+    assert held("center_of_mass") == {"plate"}
+    assert held("slope_blocker") == {"wooden_stick", "cube"}
+
+
 @pytest.mark.parametrize("name", envs.ALL)
-def test_real_problems_yield_the_known_skeletons(name):
-    p = envs.make(name)
-    init = symbolic_state(abstract(p.scene, p.state)[0])
+def test_real_problems_yield_the_known_skeletons(name, initial_atoms):
+    p, init = initial_atoms[name]
     objs = object_types(p.scene)
     basis_ops = ground_all(BASIS.values(), objs)
     first = next(skeletons(init, p.goal, basis_ops, max_length=4))

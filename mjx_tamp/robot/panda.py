@@ -48,6 +48,10 @@ HAND_HALF = (0.03, 0.1, 0.029)  # the hand's collision box half extents, hand fr
 HAND_Z = 0.029  # its centre's offset along the hand's z axis
 SQUEEZE = 0.03  # how far past the closed stop a closing finger aims (m): ~30 N of grip
 N_ARM = 7
+REACH = 0.80
+"""Horizontal distance (m) from the base within which IK finds a top-down hand pose at table
+height, in some heading (measured: found at 0.80 m, none at 0.825 m; ``tests/test_ik.py``
+checks 0.78 and 0.85)."""
 LINK_RADIUS = 0.055
 LINK_MASSES = (2.7, 2.7, 2.5, 2.5, 2.6, 1.5, 0.5)  # kg, links 1-7 (approximate)
 

@@ -44,7 +44,7 @@ from mjx_tamp.robot.control import Program, reference_ctrl
 from mjx_tamp.sim.operators import OperatorCall
 from mjx_tamp.sim.scene import Scene
 from mjx_tamp.sim.state import State
-from mjx_tamp.symbolic.abstraction import atoms_from_contacts, contacts_of, finger_gap
+from mjx_tamp.symbolic.abstraction import atoms_from_contacts, contacts_of
 from mjx_tamp.symbolic.atoms import Atom
 
 _log = logging.getLogger(__name__)
@@ -500,9 +500,7 @@ def mjx_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), chu
             bar.update(1)
     qpos, qvel, reason, settled, steps, geom, normal, dist = (np.concatenate(x) for x in
                                                               zip(*outs, strict=True))
-    gaps = finger_gap(scene, qpos)
-    atoms = [atoms_from_contacts(scene, geom[i], normal[i], dist[i], float(gaps[i]))
-             for i in range(n)]
+    atoms = [atoms_from_contacts(scene, geom[i], normal[i], dist[i], qpos[i]) for i in range(n)]
     return RolloutResult(State(qpos.astype(np.float64), qvel.astype(np.float64)),
                          reason.astype(np.int8), settled.astype(bool), steps.astype(np.int64),
                          atoms, Backend.MJX, sim_steps, time.perf_counter() - t_start, compile_s)
@@ -656,9 +654,8 @@ def _native_piece(scene, nm, c, limits, prog, act, i0, length, qpos, qvel, reaso
 
 def _native_atoms(scene: Scene, qpos: np.ndarray) -> list[frozenset[Atom]]:
     data = mujoco.MjData(scene.model)
-    gaps = finger_gap(scene, qpos)
     out = []
-    for q, g in zip(qpos, gaps, strict=True):
+    for q in qpos:
         if not np.all(np.isfinite(q)):
             out.append(frozenset())
             continue
@@ -666,7 +663,7 @@ def _native_atoms(scene: Scene, qpos: np.ndarray) -> list[frozenset[Atom]]:
         data.qvel[:] = 0
         mujoco.mj_fwdPosition(scene.model, data)
         geom, normal, dist = contacts_of(scene.model, data)
-        out.append(atoms_from_contacts(scene, geom, normal, dist, float(g)))
+        out.append(atoms_from_contacts(scene, geom, normal, dist, q))
     return out
 
 

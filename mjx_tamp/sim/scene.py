@@ -235,6 +235,11 @@ class Scene:
                                                self.spec.fixtures])
 
     @cached_property
+    def hull_points(self) -> dict[str, np.ndarray]:
+        """Each movable object's convex-hull vertices (k, 3) in its body frame."""
+        return {p.name: np.asarray(p.shape.mesh.convex_hull.vertices) for p in self.spec.objects}
+
+    @cached_property
     def mjx_model(self):
         """The MJX model (built on first use: ``mjx.put_model`` costs a second or two)."""
         from mujoco import mjx

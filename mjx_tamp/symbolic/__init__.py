@@ -1,7 +1,16 @@
 """Typed atoms and the contact-mode abstraction."""
 
 from mjx_tamp.symbolic.abstraction import abstract, atoms_from_contacts, finger_gap
-from mjx_tamp.symbolic.atoms import Atom, Pred, hand_empty, holding, in_contact, on
+from mjx_tamp.symbolic.atoms import (
+    Atom,
+    Pred,
+    graspable,
+    hand_empty,
+    holding,
+    in_contact,
+    on,
+    reachable,
+)
 
 __all__ = [
     "Atom",
@@ -9,10 +18,12 @@ __all__ = [
     "abstract",
     "atoms_from_contacts",
     "finger_gap",
+    "graspable",
     "hand_empty",
     "holding",
     "in_contact",
     "on",
+    "reachable",
 ]
 
 from mjx_tamp.symbolic.operators import (  # noqa: E402
@@ -28,7 +39,9 @@ from mjx_tamp.symbolic.operators import (  # noqa: E402
     ground,
     ground_all,
     ground_op,
+    macro_parts,
     object_types,
+    planning_atoms,
     symbolic_state,
 )
 from mjx_tamp.symbolic.search import h_add, h_max, h_zero, skeletons  # noqa: E402
@@ -46,7 +59,9 @@ __all__ += [
     "ground",
     "ground_all",
     "ground_op",
+    "macro_parts",
     "object_types",
+    "planning_atoms",
     "h_add",
     "h_max",
     "h_zero",

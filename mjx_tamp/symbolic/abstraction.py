@@ -1,18 +1,24 @@
-"""Contact-mode abstraction: which atoms hold in a state, computed from simulated contacts.
+"""Contact-mode abstraction: which atoms hold in a state, computed from simulated contacts and
+the objects' geometry.
 
-:func:`atoms_from_contacts` turns one state's contact list (from native MuJoCo or MJX) into atoms,
-so both backends share one definition; :func:`abstract` runs MuJoCo's collision detection on a
-batch of states and applies it to each.
+:func:`atoms_from_contacts` turns one state's contact list (from native MuJoCo or MJX) and its
+qpos into atoms, so both backends share one definition; :func:`abstract` runs MuJoCo's collision
+detection on a batch of states and applies it to each. Besides the contact atoms (on, holding,
+hand-empty, in-contact) every object whose nearest point lies within the arm's top-down reach
+(:data:`~mjx_tamp.robot.panda.REACH`) is ``reachable``: it is what a tool's pull changes, and
+what a grasp or a gripper push needs.
 """
 
 from __future__ import annotations
 
 import mujoco
 import numpy as np
+from scipy.spatial.transform import Rotation
 
+from mjx_tamp.robot import panda
 from mjx_tamp.sim.scene import GRIPPER, Scene
 from mjx_tamp.sim.state import State
-from mjx_tamp.symbolic.atoms import Atom, hand_empty, holding, in_contact, on
+from mjx_tamp.symbolic.atoms import Atom, hand_empty, holding, in_contact, on, reachable
 
 CONTACT_DIST = 2e-3
 """A geom pair counts as touching when its signed distance is below this (m)."""
@@ -21,13 +27,28 @@ SUPPORT_NORMAL_Z = 0.87
 are at most ~13 degrees (the slope), while an object leaning on an edge meets it far steeper."""
 
 
+def reach_distance(scene: Scene, qpos: np.ndarray) -> np.ndarray:
+    """(n_objects,) horizontal distance from the robot's base to each object's nearest hull
+    vertex in state ``qpos`` (nq,)."""
+    base = np.asarray(scene.spec.robot_base[:2])
+    out = np.empty(len(scene.object_names))
+    for i, (name, adr) in enumerate(zip(scene.object_names, scene.object_qpos_adr,
+                                        strict=True)):
+        w, x, y, z = qpos[adr + 3:adr + 7]
+        pts = Rotation.from_quat([x, y, z, w]).apply(scene.hull_points[name]) + qpos[adr:adr + 3]
+        out[i] = np.linalg.norm(pts[:, :2] - base, axis=1).min()
+    return out
+
+
 def atoms_from_contacts(scene: Scene, geom: np.ndarray, normal: np.ndarray, dist: np.ndarray,
-                        finger_gap: float) -> frozenset[Atom]:
-    """Atoms of one state from its contacts.
+                        qpos: np.ndarray) -> frozenset[Atom]:
+    """Atoms of one state from its contacts and its qpos (nq,).
 
     ``geom`` (k, 2) geom ids, ``normal`` (k, 3) contact normals pointing from geom 0 to geom 1,
-    ``dist`` (k,) signed distances; ``finger_gap`` is the opening between the fingers (m).
+    ``dist`` (k,) signed distances.
     """
+    qpos = np.asarray(qpos, np.float64)
+    gap = float(finger_gap(scene, qpos))
     owner = scene.geom_owner
     names = scene.body_names
     grip = len(names) - 1
@@ -48,7 +69,7 @@ def atoms_from_contacts(scene: Scene, geom: np.ndarray, normal: np.ndarray, dist
             right.add(ib if ia == grip else ia)
         supports.append((int(ia), int(ib), float(n[2])))
     held = {i for i in left & right if n_static <= i < grip}
-    if finger_gap < 1e-3:  # closed on nothing: fingers touching each other is not a grasp
+    if gap < 1e-3:  # closed on nothing: fingers touching each other is not a grasp
         held = set()
     for i in held:
         atoms.add(holding(names[i]))
@@ -60,6 +81,10 @@ def atoms_from_contacts(scene: Scene, geom: np.ndarray, normal: np.ndarray, dist
             if (up > SUPPORT_NORMAL_Z and n_static <= top < grip and bottom != grip
                     and top not in held):
                 atoms.add(on(names[top], names[bottom]))
+    if np.all(np.isfinite(qpos)):
+        for name, d in zip(scene.object_names, reach_distance(scene, qpos), strict=True):
+            if d <= panda.REACH:
+                atoms.add(reachable(name))
     return frozenset(atoms)
 
 
@@ -86,8 +111,9 @@ def abstract(scene: Scene, states: State) -> list[frozenset[Atom]]:
         data.qvel[:] = 0
         mujoco.mj_fwdPosition(scene.model, data)
         geom, normal, dist = contacts_of(scene.model, data)
-        out.append(atoms_from_contacts(scene, geom, normal, dist, float(finger_gap(scene, q))))
+        out.append(atoms_from_contacts(scene, geom, normal, dist, q))
     return out
 
 
-__all__ = ["GRIPPER", "abstract", "atoms_from_contacts", "contacts_of", "finger_gap"]
+__all__ = ["GRIPPER", "abstract", "atoms_from_contacts", "contacts_of", "finger_gap",
+           "reach_distance"]

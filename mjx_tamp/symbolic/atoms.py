@@ -12,9 +12,12 @@ class Pred(enum.Enum):
     HOLDING = "holding"
     HAND_EMPTY = "hand-empty"
     IN_CONTACT = "in-contact"
+    REACHABLE = "reachable"  # some point of the object lies within the arm's top-down reach
+    GRASPABLE = "graspable"  # planning only: some generic grasp of it passes the cheap checks
 
 
-ARITY = {Pred.ON: 2, Pred.HOLDING: 1, Pred.HAND_EMPTY: 0, Pred.IN_CONTACT: 2}
+ARITY = {Pred.ON: 2, Pred.HOLDING: 1, Pred.HAND_EMPTY: 0, Pred.IN_CONTACT: 2,
+         Pred.REACHABLE: 1, Pred.GRASPABLE: 1}
 
 
 @functools.total_ordering
@@ -45,6 +48,14 @@ def holding(obj: str) -> Atom:
 
 def hand_empty() -> Atom:
     return Atom(Pred.HAND_EMPTY)
+
+
+def reachable(obj: str) -> Atom:
+    return Atom(Pred.REACHABLE, (obj,))
+
+
+def graspable(obj: str) -> Atom:
+    return Atom(Pred.GRASPABLE, (obj,))
 
 
 def in_contact(a: str, b: str) -> Atom:

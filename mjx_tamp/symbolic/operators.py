@@ -80,6 +80,7 @@ class Schema:
     add: tuple[Lit, ...]
     delete: tuple[Lit, ...]
     slots: tuple[SlotKind, ...] = ()
+    n_steps: int = 1  # basis operators it stands for (a macro's step count)
 
     def __post_init__(self):
         names = [p for p, _ in self.params]
@@ -177,32 +178,40 @@ def basis_schemas() -> dict[str, Schema]:
     """The basis operations of DESIGN.md. ``move`` is folded into each operator's trajectory."""
     grasp = Schema(
         "grasp", OpKind.GRASP, (("?o", ObjType.MOVABLE),),
-        pre=(Lit(Pred.HAND_EMPTY),),
+        pre=(Lit(Pred.HAND_EMPTY), Lit(Pred.REACHABLE, _v("?o")), Lit(Pred.GRASPABLE, _v("?o"))),
         add=(Lit(Pred.HOLDING, _v("?o")),),
         delete=(Lit(Pred.HAND_EMPTY), Lit(Pred.ON, _v("?o", WILDCARD))),
         slots=(SlotKind.GRASP, SlotKind.TRAJECTORY),
     )
+    # What was just released can be taken again.
     place = Schema(
         "place", OpKind.PLACE, (("?o", ObjType.MOVABLE), ("?s", ObjType.SUPPORT)),
         pre=(Lit(Pred.HOLDING, _v("?o")),),
-        add=(Lit(Pred.ON, _v("?o", "?s")), Lit(Pred.HAND_EMPTY)),
+        add=(Lit(Pred.ON, _v("?o", "?s")), Lit(Pred.HAND_EMPTY), Lit(Pred.REACHABLE, _v("?o")),
+             Lit(Pred.GRASPABLE, _v("?o"))),
         delete=(Lit(Pred.HOLDING, _v("?o")),),
         slots=(SlotKind.PLACEMENT, SlotKind.TRAJECTORY),
     )
-    # With a held tool; the target stays on its support, moved along it.
+    # With a held tool; the target stays on its support, moved along it (an add effect, so that
+    # the rollout must show it still there), and ends within reach (a tool is what moves things
+    # the hand cannot reach) and, optimistically, graspable.
     contact = Schema(
         "move-with-contact", OpKind.MOVE_WITH_CONTACT,
         (("?tool", ObjType.TOOL), ("?target", ObjType.MOVABLE), ("?support", ObjType.SUPPORT)),
         pre=(Lit(Pred.HOLDING, _v("?tool")), Lit(Pred.ON, _v("?target", "?support"))),
-        add=(), delete=(),
+        add=(Lit(Pred.ON, _v("?target", "?support")), Lit(Pred.REACHABLE, _v("?target")),
+             Lit(Pred.GRASPABLE, _v("?target"))),
+        delete=(),
         slots=(SlotKind.CONTACT, SlotKind.TRAJECTORY),
     )
     # The gripper itself as the tool (the edge push).
     push = Schema(
         "push", OpKind.MOVE_WITH_CONTACT,
         (("?target", ObjType.MOVABLE), ("?support", ObjType.SUPPORT)),
-        pre=(Lit(Pred.HAND_EMPTY), Lit(Pred.ON, _v("?target", "?support"))),
-        add=(), delete=(),
+        pre=(Lit(Pred.HAND_EMPTY), Lit(Pred.ON, _v("?target", "?support")),
+             Lit(Pred.REACHABLE, _v("?target"))),
+        add=(Lit(Pred.ON, _v("?target", "?support")), Lit(Pred.GRASPABLE, _v("?target"))),
+        delete=(),
         slots=(SlotKind.CONTACT, SlotKind.TRAJECTORY),
     )
     return {s.name: s for s in (grasp, place, contact, push)}
@@ -227,10 +236,15 @@ class Macro:
     steps: tuple[Step, ...]
 
     def to_schema(self, basis: Mapping[str, Schema]) -> Schema:
-        """The macro as one schema whose pre/add/delete compose its steps in order."""
+        """The macro as one schema whose pre/add/delete compose its steps in order.
+
+        A planning-only precondition (``graspable``) of a step about an object an earlier step
+        acted on is not the macro's: the demonstration showed the mechanism bringing it about
+        (a load on the lever's far end makes its near end graspable)."""
         pre: list[Lit] = []
         add: list[Lit] = []
         dele: list[Lit] = []
+        touched: set[str] = set()
         for step in self.steps:
             if step.schema not in basis:
                 raise UnknownNameError("basis operator", step.schema, basis)
@@ -246,13 +260,41 @@ class Macro:
                 if any(_lit_matches(d, lit) for d in dele) and lit not in add:
                     raise ConfigError(f"macro {self.name!r}: step {step.schema}{step.args} "
                                       f"needs {lit}, which an earlier step deletes")
+                if lit.pred in PLANNING_ONLY and set(lit.args) <= touched:
+                    continue
                 if lit not in add and lit not in pre:
                     pre.append(lit)
             add = [a for a in add if not any(_lit_matches(d, a) for d in sd)] + \
                   [a for a in sa if a not in add]
             dele = [d for d in dele if d not in sa] + [d for d in sd if d not in dele]
+            touched |= set(step.args)
         return Schema(self.name, OpKind.MACRO, self.params, tuple(pre), tuple(add), tuple(dele),
-                      slots=tuple(k for st in self.steps for k in basis[st.schema].slots))
+                      slots=tuple(k for st in self.steps for k in basis[st.schema].slots),
+                      n_steps=len(self.steps))
+
+
+def macro_parts(macro: Macro, basis: Mapping[str, Schema]) -> list[Macro]:
+    """The parts of a mechanism that hand over to, or take over from, other operators.
+
+    Prefixes of two or more steps that leave the hand empty (``name[:k]``: a hook's pull without
+    taking the target) and suffixes that start right after a grasp (``name[k:]``: a lever
+    entered with the weight already in hand). Each is a macro with the same step samplers.
+    """
+    out = []
+    n = len(macro.steps)
+    empty = Lit(Pred.HAND_EMPTY)
+    for k in range(1, n):
+        last = basis[macro.steps[k - 1].schema]
+        if k >= 2 and (empty in last.add or (empty in last.pre and empty not in last.delete)):
+            out.append(_part(macro, f"{macro.name}[:{k}]", macro.steps[:k]))
+        if last.kind is OpKind.GRASP:
+            out.append(_part(macro, f"{macro.name}[{k}:]", macro.steps[k:]))
+    return out
+
+
+def _part(macro: Macro, name: str, steps: tuple[Step, ...]) -> Macro:
+    used = {a for st in steps for a in st.args}
+    return Macro(name, tuple((v, t) for v, t in macro.params if v in used), steps)
 
 
 def _rename(lit: Lit, rename: Mapping[str, str]) -> Lit:
@@ -264,8 +306,17 @@ def _lit_matches(pattern: Lit, lit: Lit) -> bool:
         p == WILDCARD or p == a for p, a in zip(pattern.args, lit.args, strict=True))
 
 
-SEARCH_PREDS = frozenset({Pred.ON, Pred.HOLDING, Pred.HAND_EMPTY})
+SEARCH_PREDS = frozenset({Pred.ON, Pred.HOLDING, Pred.HAND_EMPTY, Pred.REACHABLE,
+                          Pred.GRASPABLE})
 """The predicates operators speak about; in-contact atoms are observations only."""
+PLANNING_ONLY = frozenset({Pred.GRASPABLE})
+"""Predicates no rollout observes: the planner derives them for the initial state from its cheap
+checks and carries them forward through the operators' effects; a grasp's own checks are what
+verify them."""
+
+
+def planning_atoms(atoms: Iterable[Atom]) -> frozenset[Atom]:
+    return frozenset(a for a in atoms if a.pred in PLANNING_ONLY)
 
 
 def symbolic_state(atoms: Iterable[Atom]) -> frozenset[Atom]:

@@ -1,13 +1,14 @@
 """Skeleton search: ground operator sequences from the initial atoms to the goal, lazily.
 
 Best-first search over (state, path) with a cost of one per operator (a macro counts as one) and a
-pluggable heuristic. Every distinct path within ``max_length`` that reaches the goal is yielded,
-cheapest first, so the planner can move on to the next skeleton when continuous search fails on
-one. With an admissible heuristic (``h_zero``, ``h_max``) skeletons come shortest first.
-States are not merged: operators such as move-with-contact change no atom, yet the skeletons that
-use them differ in what they do to the continuous state. Such an operator only makes sense when
-the next operator acts on what it moved, so a skeleton is pruned unless the operator after a
-no-effect operator names one of its arguments (other than supports), and an operator never
+pluggable heuristic; among paths of one cost, those standing for fewer basis steps come first.
+Every distinct path within ``max_length`` that reaches the goal is yielded, cheapest first, so the
+planner can move on to the next skeleton when continuous search fails on one. With an admissible
+heuristic (``h_zero``, ``h_max``) skeletons come shortest first. States are not merged: operators
+such as move-with-contact may change no atom (a target already within reach), yet the skeletons
+that use them differ in what they do to the continuous state. Such a step only makes sense when the
+next operator acts on what it moved, so a skeleton is pruned unless the operator after a step that
+left the atoms unchanged names one of its arguments (other than supports), and an operator never
 repeats itself back to back.
 """
 
@@ -56,11 +57,7 @@ def h_add(state, goal, ops) -> float:
     return _relaxed_costs(state, goal, ops, lambda xs: sum(xs))
 
 
-def _no_effect(op: GroundOp) -> bool:
-    return not op.add and not op.delete
-
-
-def _movables(op: GroundOp) -> tuple[str, ...]:
+def movables(op: GroundOp) -> tuple[str, ...]:
     from mjx_tamp.symbolic.operators import ObjType
 
     return tuple(a for a, (_, t) in zip(op.args, op.schema.params, strict=True)
@@ -81,10 +78,10 @@ def skeletons(init: frozenset[Atom], goal: frozenset[Atom], ops: Sequence[Ground
     h0 = heuristic(init, goal, ops)
     if h0 == float("inf"):
         return
-    frontier: list = [(h0, next(tie), init, ())]
+    frontier: list = [(h0, 0, next(tie), init, (), False)]
     expansions = 0
     while frontier and expansions < max_expansions:
-        _, _, state, path = heapq.heappop(frontier)
+        _, steps, _, state, path, idle = heapq.heappop(frontier)
         if goal <= state and path:
             yield path
             continue
@@ -95,10 +92,11 @@ def skeletons(init: frozenset[Atom], goal: frozenset[Atom], ops: Sequence[Ground
         for op in ops:
             if not op.applicable(state) or op == prev:
                 continue
-            if prev is not None and _no_effect(prev) and not set(_movables(prev)) & set(op.args):
+            if idle and not set(movables(prev)) & set(op.args):
                 continue
             nxt = op.apply(state)
             h = heuristic(nxt, goal, ops)
             if h == float("inf") or len(path) + 1 + h > max_length:
                 continue
-            heapq.heappush(frontier, (len(path) + 1 + h, next(tie), nxt, path + (op,)))
+            heapq.heappush(frontier, (len(path) + 1 + h, steps + op.schema.n_steps, next(tie),
+                                      nxt, path + (op,), nxt == state))
