@@ -1,9 +1,11 @@
-"""The registry of environments: ``make(name, obj=None, seed=0)`` and ``ALL``."""
+"""The registry of environments: ``make(name, obj=None, seed=0)``; ``ALL`` names the six
+mechanism environments, ``COMPOSITES`` the tasks that need two of them, ``TASKS`` both."""
 
 from __future__ import annotations
 
 from envs.base import EnvConfig, MechanismEnv, Problem
 from envs.center_of_mass import CenterOfMassEnv
+from envs.composites import COMPOSITES as _COMPOSITES
 from envs.edge import EdgeEnv
 from envs.hook import HookEnv
 from envs.lever import LeverEnv
@@ -16,10 +18,19 @@ ENVS: dict[str, type[MechanismEnv]] = {
     for cls in (EdgeEnv, HookEnv, LeverEnv, PokeEnv, CenterOfMassEnv, SlopeBlockerEnv)
 }
 ALL: tuple[str, ...] = tuple(ENVS)
+ENVS.update({cls.name: cls for cls in _COMPOSITES})
+COMPOSITES: tuple[str, ...] = tuple(cls.name for cls in _COMPOSITES)
+TASKS: tuple[str, ...] = ALL + COMPOSITES
 
 
 def get(name: str) -> MechanismEnv:
-    return ENVS[check_choice("environment", name, ALL)]()
+    return ENVS[check_choice("environment", name, TASKS)]()
+
+
+def mechanisms_of(name: str) -> tuple[str, ...]:
+    """The mechanisms a task needs: itself for a mechanism environment."""
+    cls = ENVS[check_choice("environment", name, TASKS)]
+    return getattr(cls, "mechanisms", (name,))
 
 
 def variants(name: str) -> tuple[str, ...]:

@@ -13,7 +13,8 @@ from mjx_tamp.cli import main
 def test_envs_lists_every_environment(capsys):
     assert main(["envs", "--json"]) == 0
     listed = json.loads(capsys.readouterr().out)
-    assert tuple(listed) == envs.ALL
+    assert tuple(listed) == envs.TASKS
+    assert listed["edge_lever"]["mechanisms"] == ["edge", "lever"]
     assert listed["hook"]["variants"] == ["l_stick", "ladle", "hammer", "spoon", "caliper"]
 
 
@@ -27,7 +28,7 @@ def test_render_writes_a_png_of_the_scene(tmp_path):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["render", "nope"], "allowed: center_of_mass, edge, hook, lever, poke, slope_blocker"),
+    (["render", "nope"], "allowed: center_of_mass, edge, edge_lever, hook, hook_center_of_mass"),
     (["render", "hook", "--obj", "teapot"], "allowed: caliper, hammer, l_stick, ladle, spoon"),
     (["render", "hook", "--seed", "-1"], "non-negative integer"),
 ])

@@ -1,0 +1,116 @@
+"""Composition benchmark: tasks that need two mechanisms in one plan.
+
+Per composite task, over seeds: (a) basis operators only, generic samplers (a longer skeleton
+bound, since the composition is 4-7 basis steps); (b) the six mechanisms induced from their
+demonstrations, generic samplers; (c) the six mechanisms of the shipped checkpoints, learned
+samplers. Success rate, samples (rolled out) and wall time to the first solution, skeletons
+tried, and which skeleton solved it. Writes ``benchmarks/results/composition.json`` (after every
+row), prints a table, and renders one solved plan per task as
+``benchmarks/results/composition/<task>.gif``.
+
+    python benchmarks/composition.py --seeds 2 --budget 8000     # about an hour on 2 cores
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import envs
+from learn.library import mechanism_macros
+from mjx_tamp.planner import Planner, PlannerConfig
+from mjx_tamp.playback import render_replay, replay_plan
+from mjx_tamp.sim.cache import enable_compilation_cache
+
+RESULTS = Path(__file__).parent / "results"
+MODES = ("basis", "generic", "learned")
+BASIS_LENGTH = 7  # the longest composition, in basis steps (poke_slope_blocker)
+
+
+def run(problem, mode: str, cfg: PlannerConfig) -> tuple[dict, object]:
+    macros, samplers = ([], {}) if mode == "basis" else mechanism_macros(
+        problem.env, learned=mode == "learned", candidates=cfg.candidates)
+    if mode == "basis":
+        cfg = dataclasses.replace(cfg, max_skeleton_length=BASIS_LENGTH)
+    t0 = time.perf_counter()
+    r = Planner(problem.scene, cfg, samplers).solve(problem.state, problem.goal, macros)
+    row = {"seed": problem.seed, "success": r.success, "samples": r.rolled_out,
+           "wall_s": round(time.perf_counter() - t0, 2), "skeletons_tried": len(r.skeletons_tried),
+           "skeleton": r.skeleton, "steps": [s.op for s in r.steps],
+           "failure": None if r.failure is None else r.failure.name}
+    replay = None
+    if r.success:
+        replay = replay_plan(problem.scene, problem.state, r.steps)
+        row["replay_reaches_goal"] = replay.reaches(problem.goal)
+        row["success"] = row["replay_reaches_goal"]
+    return row, replay
+
+
+def fmt(v) -> str:
+    return "-" if v is None else f"{v:g}"
+
+
+def summarise(task: str, mode: str, runs: list[dict]) -> dict:
+    ok = [r for r in runs if r["success"]]
+
+    def med(k):
+        return statistics.median(r[k] for r in ok) if ok else None
+
+    return {"task": task, "mode": mode, "mechanisms": list(envs.mechanisms_of(task)),
+            "success_rate": len(ok) / len(runs), "n_seeds": len(runs),
+            "median_samples": med("samples"), "median_wall_s": med("wall_s"),
+            "median_skeletons_tried": med("skeletons_tried"), "runs": runs}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--tasks", nargs="*", default=list(envs.COMPOSITES))
+    p.add_argument("--modes", nargs="*", default=list(MODES), choices=MODES)
+    p.add_argument("--seeds", type=int, default=20)
+    p.add_argument("--budget", type=int, default=20_000)
+    p.add_argument("--time-limit", type=float, default=1200.0, help="seconds per solve")
+    p.add_argument("--no-gif", action="store_true")
+    args = p.parse_args(argv)
+    enable_compilation_cache()
+    cfg = PlannerConfig(particles=32, candidates=8, rounds=6, budget=args.budget,
+                        backend="mujoco", time_limit_s=args.time_limit)
+    header = {"machine": platform.platform(), "date": time.strftime("%Y-%m-%d"),
+              "config": {k: v for k, v in vars(cfg).items() if k != "motion"},
+              "basis_max_skeleton_length": BASIS_LENGTH}
+    out = RESULTS / "composition.json"
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for task in args.tasks:
+        gif_done = args.no_gif
+        for mode in args.modes:
+            runs = []
+            for seed in range(args.seeds):
+                problem = envs.make(task, None, seed)
+                row, replay = run(problem, mode, dataclasses.replace(cfg, seed=seed))
+                runs.append(row)
+                print(json.dumps({"task": task, "mode": mode, **row}), flush=True)
+                if row["success"] and not gif_done:
+                    d = RESULTS / "composition"
+                    d.mkdir(exist_ok=True)
+                    render_replay(problem.scene, replay, d / f"{task}.gif", d / f"{task}.png",
+                                  fps=10, width=320, height=240)
+                    gif_done = True
+            rows.append(summarise(task, mode, runs))
+            out.write_text(json.dumps([{"header": header}] + rows, indent=1))
+    print(f"\n{'task':<30}{'mode':<9}{'success':>8}{'med samples':>12}{'med wall s':>11}"
+          f"{'skeletons':>10}")
+    for r in rows:
+        print(f"{r['task']:<30}{r['mode']:<9}{r['success_rate']:>8.2f}"
+              f"{fmt(r['median_samples']):>12}{fmt(r['median_wall_s']):>11}"
+              f"{fmt(r['median_skeletons_tried']):>10}")
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,107 @@
+"""Composite tasks: their physical premises, the composition the skeleton search finds over all
+six induced mechanisms, and (slow) a solve with the learned mechanisms that replays to the goal."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+import envs
+from learn.library import mechanism_macros
+from mjx_tamp.planner import Planner, PlannerConfig, _distinct, expand
+from mjx_tamp.playback import replay_plan
+from mjx_tamp.symbolic import (
+    Pred,
+    basis_schemas,
+    ground_all,
+    macro_parts,
+    object_types,
+    skeletons,
+    symbolic_state,
+)
+
+BASIS = basis_schemas()
+CONFIG = PlannerConfig(particles=32, budget=8000, backend="mujoco", seed=0)
+
+# The composition each task needs, as its basis steps (schema and arguments).
+EXPECTED = {
+    "edge_lever": ["push(calculator, table)", "grasp(calculator)", "place(calculator, board)",
+                   "grasp(board)"],
+    "hook_center_of_mass": ["grasp(l_stick)", "move-with-contact(l_stick, target, table)",
+                            "place(l_stick, table)", "grasp(target)", "place(target, block)"],
+    "poke_slope_blocker": ["grasp(wooden_stick)",
+                           "move-with-contact(wooden_stick, target, table)",
+                           "place(wooden_stick, table)", "grasp(wooden_stick)",
+                           "place(wooden_stick, slope)", "grasp(target)",
+                           "place(target, slope)"],
+}
+
+
+@pytest.fixture(scope="module")
+def problems():
+    return {name: envs.make(name, None, 0) for name in envs.COMPOSITES}
+
+
+@pytest.fixture(scope="module")
+def initial(problems):
+    return {name: Planner(p.scene, CONFIG).initial_atoms(p.state) for name, p in problems.items()}
+
+
+def test_the_composites_use_every_mechanism():
+    used = [m for name in envs.COMPOSITES for m in envs.mechanisms_of(name)]
+    assert sorted(used) == sorted(envs.ALL)
+    for name in envs.COMPOSITES:
+        assert len(set(envs.mechanisms_of(name))) >= 2
+
+
+def _held_back(atoms, obj):
+    return {p for p in (Pred.REACHABLE, Pred.GRASPABLE)
+            if not any(a.pred is p and a.args == (obj,) for a in atoms)}
+
+
+def test_each_task_starts_where_no_single_mechanism_suffices(initial):
+    # out of reach (hence not graspable) until a tool pulls it in
+    assert _held_back(initial["hook_center_of_mass"], "target") == {Pred.REACHABLE,
+                                                                   Pred.GRASPABLE}
+    # within reach but inside the tunnel: no grasp passes the checks
+    assert _held_back(initial["poke_slope_blocker"], "target") == {Pred.GRASPABLE}
+    # the flat weight and the resting board: neither can be grasped
+    assert _held_back(initial["edge_lever"], "calculator") == {Pred.GRASPABLE}
+    assert _held_back(initial["edge_lever"], "board") == {Pred.GRASPABLE}
+    # the tools themselves can be taken
+    assert not _held_back(initial["hook_center_of_mass"], "l_stick")
+    assert not _held_back(initial["poke_slope_blocker"], "wooden_stick")
+
+
+@pytest.mark.parametrize("name", envs.COMPOSITES)
+def test_the_search_over_six_mechanisms_finds_the_composition(name, problems, initial):
+    p = problems[name]
+    macros, _ = mechanism_macros(name)
+    assert {m.name for m in macros} == set(envs.ALL)
+    macros += [q for m in macros for q in macro_parts(m, BASIS)]
+    table = {m.name: m for m in macros}
+    ops = ground_all(list(BASIS.values()) + [m.to_schema(BASIS) for m in macros],
+                     object_types(p.scene))
+    init = symbolic_state(initial[name])
+    found = list(itertools.islice(_distinct(skeletons(init, p.goal, ops, 4), init, table, BASIS),
+                                  CONFIG.max_skeletons))
+    steps = [[str(op) for o in s for op, _ in expand(o, table, BASIS)] for s in found]
+    assert EXPECTED[name] in steps, "\n".join(" -> ".join(map(str, s)) for s in found)
+    hit = found[steps.index(EXPECTED[name])]
+    mechanisms = {o.schema.name.split("[")[0] for o in hit} & set(envs.ALL)
+    assert mechanisms, "the composition is made of the induced mechanisms"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", envs.COMPOSITES)
+def test_each_composite_is_solved_with_learned_mechanisms_and_replays(name, problems):
+    p = problems[name]
+    macros, samplers = mechanism_macros(name, learned=True)
+    result = Planner(p.scene, CONFIG, samplers).solve(p.state, p.goal, macros)
+    assert result.success, result.message
+    assert [s.op for s in result.steps] == EXPECTED[name], result.skeleton
+    learned = {s.sampler for s in result.steps} - {"generic"}
+    assert learned, "some step drew from a learned sampler"
+    replay = replay_plan(p.scene, p.state, result.steps)
+    assert replay.reaches(p.goal), sorted(map(str, replay.atoms))
+    assert np.isfinite(replay.state.qpos).all()
