@@ -3,8 +3,9 @@ closed gripper sweeps the environment's main object sideways), batch sizes 1 ...
 MuJoCo and MJX backends.
 
 Rows: env, operator, backend, batch, rollouts_per_s, steps_per_s (simulated control steps of the
-real samples per second), compile_s (MJX: cold = a fresh persistent cache, warm = a new in-memory
-compile served by the persistent cache; native: 0), peak_rss_mb (the process's peak so far).
+real samples per second), compile_s (MJX: cold = a fresh persistent cache, warm = a recompile
+with JAX's in-memory caches cleared, served by the persistent cache; native: 0), peak_rss_mb (the
+process's peak so far).
 Writes benchmarks/results/rollout_throughput.json and prints a table.
 
     python benchmarks/rollout_throughput.py [--quick] [--envs hook,edge] [--mjx-max-batch 256]
@@ -95,12 +96,14 @@ def run(env: str, batches, backends, mjx_chunk: int, mjx_max: int, rows: list) -
     for backend in backends:
         compile_s = 0.0
         if backend == "mjx":
-            # Cold: a fresh cache directory; warm: forget the in-memory executable, recompile.
+            # Cold: a fresh cache directory; warm: forget every in-memory executable and trace
+            # (ours and JAX's), so the recompile is served by the persistent cache on disk.
             call = push_call(problem, mjx_chunk)
             ro._COMPILED.clear()
             r = ro.mjx_rollout(sc, call, chunk=mjx_chunk, shrink=False, progress=False)
             cold = r.compile_s
             ro._COMPILED.clear()
+            jax.clear_caches()
             r = ro.mjx_rollout(sc, call, chunk=mjx_chunk, shrink=False, progress=False)
             compile_s = {"cold": round(cold, 2), "warm": round(r.compile_s, 2)}
         for b in batches:
