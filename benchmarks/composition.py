@@ -84,7 +84,10 @@ def main(argv=None) -> int:
               "basis_max_skeleton_length": BASIS_LENGTH}
     out = RESULTS / "composition.json"
     RESULTS.mkdir(parents=True, exist_ok=True)
-    rows = []
+    # rows of (task, mode) pairs not rerun now are kept from the last run
+    old = json.loads(out.read_text())[1:] if out.exists() else []
+    rerun = {(t, m) for t in args.tasks for m in args.modes}
+    rows = [r for r in old if (r["task"], r["mode"]) not in rerun]
     for task in args.tasks:
         gif_done = args.no_gif
         for mode in args.modes:
@@ -101,6 +104,9 @@ def main(argv=None) -> int:
                                   fps=10, width=320, height=240)
                     gif_done = True
             rows.append(summarise(task, mode, runs))
+            order = {(t, m): i for i, (t, m) in enumerate(
+                (t, m) for t in envs.COMPOSITES for m in MODES)}
+            rows.sort(key=lambda r: order[r["task"], r["mode"]])
             out.write_text(json.dumps([{"header": header}] + rows, indent=1))
     print(f"\n{'task':<30}{'mode':<9}{'success':>8}{'med samples':>12}{'med wall s':>11}"
           f"{'skeletons':>10}")

@@ -27,7 +27,7 @@ import numpy as np
 from mjx_tamp.actions import Motion, Proposer, slot_of
 from mjx_tamp.errors import ConfigError, PlanningError, UnknownNameError
 from mjx_tamp.robot.control import Program
-from mjx_tamp.samplers.base import SampleCounter, Sampler
+from mjx_tamp.samplers.base import Mixture, SampleCounter, Sampler
 from mjx_tamp.sim.scene import Scene
 from mjx_tamp.sim.state import State
 from mjx_tamp.symbolic import (
@@ -76,6 +76,7 @@ class PlannerConfig:
     max_skeleton_length: int = 4
     max_skeletons: int = 8
     macro_parts: bool = True  # offer the macros' prefixes and suffixes as operators too
+    generic_share: float = 0.25  # beside a learned sampler's candidates, this many generic ones
     backend: str = "auto"
     seed: int = 0
     motion: Motion = Motion()
@@ -87,6 +88,8 @@ class PlannerConfig:
             v = getattr(self, f)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"{f} must be a positive integer, got {v!r}")
+        if not 0 <= self.generic_share <= 1:
+            raise ConfigError(f"generic_share must be in [0, 1], got {self.generic_share}")
         if not self.time_limit_s > 0:
             raise ConfigError(f"time_limit_s must be positive, got {self.time_limit_s}")
 
@@ -244,7 +247,13 @@ class Planner:
         if name not in self.samplers:
             raise UnknownNameError("sampler", name, self.samplers)
         table = self.samplers[name]
-        return name, (table[slot] if slot in table else self.samplers[GENERIC][slot])
+        generic = self.samplers[GENERIC][slot]
+        if name == GENERIC or slot not in table:
+            return name, generic
+        if self.config.generic_share == 0:
+            return name, table[slot]
+        n = max(1, round(self.config.candidates * self.config.generic_share))
+        return name, Mixture(table[slot], dataclasses.replace(generic, n=n))
 
     def initial_atoms(self, init: State) -> frozenset[Atom]:
         """The atoms of ``init``: observed ones, and ``graspable`` for the reachable objects of

@@ -365,6 +365,25 @@ def test_samplers_are_deterministic_from_the_key(hook):
     np.testing.assert_array_equal(np.asarray(a.valid), np.asarray(b.valid))
 
 
+def test_a_mixture_appends_the_fallback_candidates_under_the_primary_name(hook):
+    from mjx_tamp.samplers import Mixture
+
+    states = hook_states(hook)
+    roles = {"object": "target"}
+    key = jax.random.PRNGKey(5)
+    mix = Mixture(GraspSampler(n=8, name="learned:x"), GraspSampler(n=2))
+    assert isinstance(mix, Sampler) and mix.name == "learned:x"
+    s = mix(key, hook.scene, roles, states)
+    assert s.valid.shape == (B, 10)
+    assert all(leaf.shape[:2] == (B, 10) for leaf in jax.tree_util.tree_leaves(s.params))
+    k1, _ = jax.random.split(key)
+    alone = GraspSampler(n=8)(k1, hook.scene, roles, states)
+    np.testing.assert_array_equal(np.asarray(s.params.tcp.pos)[:, :8],
+                                  np.asarray(alone.params.tcp.pos))
+    with pytest.raises(ConfigError, match="one kind"):
+        Mixture(GraspSampler(n=2), ContactSampler(n=2))
+
+
 def test_bad_input_raises(hook):
     states = hook_states(hook)
     key = jax.random.PRNGKey(0)

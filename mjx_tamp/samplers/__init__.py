@@ -1,6 +1,6 @@
 """Generic samplers G, P, C and T, and the Sampler protocol learned samplers also satisfy."""
 
-from mjx_tamp.samplers.base import SampleCounter, Sampler, SamplerKind, Samples
+from mjx_tamp.samplers.base import Mixture, SampleCounter, Sampler, SamplerKind, Samples
 from mjx_tamp.samplers.bodies import (
     Boxes,
     box_separation,
@@ -68,6 +68,7 @@ __all__ = [
     "GraspConfig",
     "GraspParams",
     "GraspSampler",
+    "Mixture",
     "Orienting",
     "PlacementSampler",
     "PushConfig",

@@ -89,6 +89,41 @@ class SampleCounter:
                     "valid": self.valid[k]} for k in sorted(self.calls)}
 
 
+@dataclasses.dataclass(frozen=True)
+class Mixture:
+    """``primary``'s candidates followed by ``fallback``'s, as one sampler under ``primary``'s
+    name: a learned sampler that misses the feasible region then still leaves the planner its
+    generic partner's coverage of the whole space."""
+
+    primary: Sampler
+    fallback: Sampler
+
+    def __post_init__(self):
+        if self.primary.kind is not self.fallback.kind:
+            raise ConfigError(f"a mixture needs two samplers of one kind, got "
+                              f"{self.primary.kind.value} and {self.fallback.kind.value}")
+
+    @property
+    def name(self) -> str:
+        return self.primary.name
+
+    @property
+    def kind(self) -> SamplerKind:
+        return self.primary.kind
+
+    @property
+    def roles(self) -> tuple[str, ...]:
+        return self.primary.roles
+
+    def __call__(self, key: jax.Array, scene: Scene, roles: Mapping[str, str],
+                 states: State) -> Samples:
+        k1, k2 = jax.random.split(key)
+        a = self.primary(k1, scene, roles, states)
+        b = self.fallback(k2, scene, roles, states)
+        cat = lambda x, y: jax.numpy.concatenate([x, y], axis=1)  # noqa: E731
+        return Samples(jax.tree.map(cat, a.params, b.params), cat(a.valid, b.valid))
+
+
 def check_count(n: int, what: str = "candidates per state") -> int:
     """``n`` if it is a positive int; :class:`ConfigError` otherwise."""
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
