@@ -109,4 +109,4 @@ def test_a_composite_is_solved_with_learned_mechanisms_and_replays(name, problem
     assert learned, "some step drew from a learned sampler"
     replay = replay_plan(p.scene, p.state, result.steps)
     assert replay.reaches(p.goal), sorted(map(str, replay.atoms))
-    assert np.isfinite(replay.state.qpos).all()
+    assert np.isfinite(replay.end_state.qpos).all()
