@@ -178,7 +178,8 @@ def _distinct(gen, init: frozenset[Atom], macros: Mapping[str, Macro],
     """The skeletons of ``gen`` worth a continuous search, judged on their basis steps: steps
     and samplers different from every earlier skeleton's (a macro's prefix followed by its last
     step is the macro itself), no step repeated back to back, and a step that changes no atom
-    followed by one that acts on what it moved (the search's own rule, inside macros too)."""
+    followed by one that acts on what it moved (inside macros too). A return to an earlier
+    state is allowed here: putting a tool down between two mechanisms is a composition."""
     from mjx_tamp.symbolic.search import movables
 
     seen = set()

@@ -4,12 +4,11 @@ Best-first search over (state, path) with a cost of one per operator (a macro co
 pluggable heuristic; among paths of one cost, those standing for fewer basis steps come first.
 Every distinct path within ``max_length`` that reaches the goal is yielded, cheapest first, so the
 planner can move on to the next skeleton when continuous search fails on one. With an admissible
-heuristic (``h_zero``, ``h_max``) skeletons come shortest first. States are not merged: operators
-such as move-with-contact may change no atom (a target already within reach), yet the skeletons
-that use them differ in what they do to the continuous state. Such a step only makes sense when the
-next operator acts on what it moved, so a skeleton is pruned unless the operator after a step that
-left the atoms unchanged names one of its arguments (other than supports), and an operator never
-repeats itself back to back.
+heuristic (``h_zero``, ``h_max``) skeletons come shortest first. An operator that leaves the
+state unchanged is never placed (a push of what is already graspable, a pull of what is already
+within reach), nor one that returns to a state the path has been in (picking a tool up only to
+put it back): the atoms say what each operator is for, and such steps only dilute the continuous
+search.
 """
 
 from __future__ import annotations
@@ -78,10 +77,10 @@ def skeletons(init: frozenset[Atom], goal: frozenset[Atom], ops: Sequence[Ground
     h0 = heuristic(init, goal, ops)
     if h0 == float("inf"):
         return
-    frontier: list = [(h0, 0, next(tie), init, (), False)]
+    frontier: list = [(h0, 0, next(tie), init, (), frozenset({init}))]
     expansions = 0
     while frontier and expansions < max_expansions:
-        _, steps, _, state, path, idle = heapq.heappop(frontier)
+        _, steps, _, state, path, seen = heapq.heappop(frontier)
         if goal <= state and path:
             yield path
             continue
@@ -92,11 +91,11 @@ def skeletons(init: frozenset[Atom], goal: frozenset[Atom], ops: Sequence[Ground
         for op in ops:
             if not op.applicable(state) or op == prev:
                 continue
-            if idle and not set(movables(prev)) & set(op.args):
-                continue
             nxt = op.apply(state)
+            if nxt in seen:  # changes nothing, or undoes what the path did
+                continue
             h = heuristic(nxt, goal, ops)
             if h == float("inf") or len(path) + 1 + h > max_length:
                 continue
             heapq.heappush(frontier, (len(path) + 1 + h, steps + op.schema.n_steps, next(tie),
-                                      nxt, path + (op,), nxt == state))
+                                      nxt, path + (op,), seen | {nxt}))
