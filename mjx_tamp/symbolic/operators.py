@@ -81,6 +81,7 @@ class Schema:
     delete: tuple[Lit, ...]
     slots: tuple[SlotKind, ...] = ()
     n_steps: int = 1  # basis operators it stands for (a macro's step count)
+    part: bool = False  # a prefix or suffix of a demonstrated mechanism, not the whole
 
     def __post_init__(self):
         names = [p for p, _ in self.params]
@@ -234,6 +235,7 @@ class Macro:
     name: str
     params: tuple[tuple[str, ObjType], ...]
     steps: tuple[Step, ...]
+    part: bool = False  # made by :func:`macro_parts`
 
     def to_schema(self, basis: Mapping[str, Schema]) -> Schema:
         """The macro as one schema whose pre/add/delete compose its steps in order.
@@ -270,7 +272,7 @@ class Macro:
             touched |= set(step.args)
         return Schema(self.name, OpKind.MACRO, self.params, tuple(pre), tuple(add), tuple(dele),
                       slots=tuple(k for st in self.steps for k in basis[st.schema].slots),
-                      n_steps=len(self.steps))
+                      n_steps=len(self.steps), part=self.part)
 
 
 def macro_parts(macro: Macro, basis: Mapping[str, Schema]) -> list[Macro]:
@@ -294,7 +296,7 @@ def macro_parts(macro: Macro, basis: Mapping[str, Schema]) -> list[Macro]:
 
 def _part(macro: Macro, name: str, steps: tuple[Step, ...]) -> Macro:
     used = {a for st in steps for a in st.args}
-    return Macro(name, tuple((v, t) for v, t in macro.params if v in used), steps)
+    return Macro(name, tuple((v, t) for v, t in macro.params if v in used), steps, part=True)
 
 
 def _rename(lit: Lit, rename: Mapping[str, str]) -> Lit:

@@ -1,7 +1,8 @@
 """Skeleton search: ground operator sequences from the initial atoms to the goal, lazily.
 
 Best-first search over (state, path) with a cost of one per operator (a macro counts as one) and a
-pluggable heuristic; among paths of one cost, those standing for fewer basis steps come first.
+pluggable heuristic; among paths of one cost, those using fewer parts of mechanisms come first
+(a mechanism as demonstrated before a piece of it), then those standing for fewer basis steps.
 Every distinct path within ``max_length`` that reaches the goal is yielded, cheapest first, so the
 planner can move on to the next skeleton when continuous search fails on one. With an admissible
 heuristic (``h_zero``, ``h_max``) skeletons come shortest first. An operator that leaves the
@@ -77,10 +78,10 @@ def skeletons(init: frozenset[Atom], goal: frozenset[Atom], ops: Sequence[Ground
     h0 = heuristic(init, goal, ops)
     if h0 == float("inf"):
         return
-    frontier: list = [(h0, 0, next(tie), init, (), frozenset({init}))]
+    frontier: list = [(h0, 0, 0, next(tie), init, (), frozenset({init}))]
     expansions = 0
     while frontier and expansions < max_expansions:
-        _, steps, _, state, path, seen = heapq.heappop(frontier)
+        _, parts, steps, _, state, path, seen = heapq.heappop(frontier)
         if goal <= state and path:
             yield path
             continue
@@ -97,5 +98,6 @@ def skeletons(init: frozenset[Atom], goal: frozenset[Atom], ops: Sequence[Ground
             h = heuristic(nxt, goal, ops)
             if h == float("inf") or len(path) + 1 + h > max_length:
                 continue
-            heapq.heappush(frontier, (len(path) + 1 + h, steps + op.schema.n_steps, next(tie),
-                                      nxt, path + (op,), seen | {nxt}))
+            heapq.heappush(frontier, (len(path) + 1 + h, parts + op.schema.part,
+                                      steps + op.schema.n_steps, next(tie), nxt, path + (op,),
+                                      seen | {nxt}))
