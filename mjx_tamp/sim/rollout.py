@@ -44,7 +44,7 @@ from mjx_tamp.robot.control import Program, reference_ctrl
 from mjx_tamp.sim.operators import OperatorCall
 from mjx_tamp.sim.scene import Scene
 from mjx_tamp.sim.state import State
-from mjx_tamp.symbolic.abstraction import atoms_from_contacts, contacts_of
+from mjx_tamp.symbolic.abstraction import abstract, atoms_from_contacts
 from mjx_tamp.symbolic.atoms import Atom
 
 _log = logging.getLogger(__name__)
@@ -603,7 +603,7 @@ def native_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), 
                               settled, steps, done, end, last, allowed, nstate)
             bar.update(1)
     reason = np.where((reason == 0) & ~settled, int(Reason.UNSETTLED), reason).astype(np.int8)
-    atoms = _native_atoms(scene, qpos)
+    atoms = abstract(scene, State(qpos, qvel))
     return RolloutResult(State(qpos, qvel), reason, settled, steps, atoms, Backend.MUJOCO,
                          sim_steps, time.perf_counter() - t_start)
 
@@ -650,21 +650,6 @@ def _native_piece(scene, nm, c, limits, prog, act, i0, length, qpos, qvel, reaso
             if i_end >= last[j]:
                 done[j] = True
                 break
-
-
-def _native_atoms(scene: Scene, qpos: np.ndarray) -> list[frozenset[Atom]]:
-    data = mujoco.MjData(scene.model)
-    out = []
-    for q in qpos:
-        if not np.all(np.isfinite(q)):
-            out.append(frozenset())
-            continue
-        data.qpos[:] = q
-        data.qvel[:] = 0
-        mujoco.mj_fwdPosition(scene.model, data)
-        geom, normal, dist = contacts_of(scene.model, data)
-        out.append(atoms_from_contacts(scene, geom, normal, dist, q))
-    return out
 
 
 __all__ = ["BLOCK_STEPS", "Backend", "Batching", "Limits", "SimSettings", "default_batching",

@@ -102,11 +102,15 @@ def contacts_of(model: mujoco.MjModel, data: mujoco.MjData
 
 
 def abstract(scene: Scene, states: State) -> list[frozenset[Atom]]:
-    """The atoms of each state in a batch (qpos (B, nq) or a single (nq,))."""
+    """The atoms of each state in a batch (qpos (B, nq) or a single (nq,)); a state with
+    non-finite qpos (a failed sample) has none."""
     qpos = np.atleast_2d(np.asarray(states.qpos, dtype=np.float64))
     data = mujoco.MjData(scene.model)
     out = []
     for q in qpos:
+        if not np.all(np.isfinite(q)):
+            out.append(frozenset())
+            continue
         data.qpos[:] = q
         data.qvel[:] = 0
         mujoco.mj_fwdPosition(scene.model, data)
