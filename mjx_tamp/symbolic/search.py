@@ -88,12 +88,13 @@ def skeletons(init: frozenset[Atom], goal: frozenset[Atom], ops: Sequence[Ground
         if len(path) >= max_length:
             continue
         expansions += 1
-        prev = path[-1] if path else None
         for op in ops:
-            if not op.applicable(state) or op == prev:
+            if not op.applicable(state):
                 continue
             nxt = op.apply(state)
-            if nxt in seen:  # changes nothing, or undoes what the path did
+            # changes nothing (an operator repeated back to back among them), or undoes what
+            # the path did
+            if nxt in seen:
                 continue
             h = heuristic(nxt, goal, ops)
             if h == float("inf") or len(path) + 1 + h > max_length:
