@@ -241,6 +241,7 @@ class Planner:
         # sees every rolled-out batch: the self-play data of learned samplers.
         self._recorder = recorder
         self._next_id = 0
+        self._initial: dict[tuple[bytes, int], frozenset[Atom]] = {}
         self.basis = basis_schemas()
 
     def _samplers_for(self, names: dict[SlotKind, str], slot: SlotKind) -> tuple[str, Sampler]:
@@ -258,14 +259,21 @@ class Planner:
 
     def initial_atoms(self, init: State) -> frozenset[Atom]:
         """The atoms of ``init``: observed ones, and ``graspable`` for the reachable objects of
-        which a generic grasp passes the cheap checks."""
+        which a generic grasp passes the cheap checks. Kept per state and seed: self-play and
+        the sequential baseline search one initial state many times, and the grasp checks cost
+        seconds."""
         from mjx_tamp.symbolic import abstract, graspable
 
-        atoms = abstract(self.scene, init)[0]
-        near = [o for o in self.scene.object_names if reachable(o) in atoms]
-        key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed), 7919)
-        ok = self.proposer.graspable(key, init, near, self.samplers[GENERIC][SlotKind.GRASP])
-        return atoms | {graspable(o) for o in ok}
+        q = np.asarray(init.qpos, np.float64)
+        memo = (q.tobytes(), self.config.seed)
+        if memo not in self._initial:
+            atoms = abstract(self.scene, init)[0]
+            near = [o for o in self.scene.object_names if reachable(o) in atoms]
+            key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed), 7919)
+            ok = self.proposer.graspable(key, init, near,
+                                         self.samplers[GENERIC][SlotKind.GRASP])
+            self._initial[memo] = atoms | {graspable(o) for o in ok}
+        return self._initial[memo]
 
     def solve(self, init: State, goal: frozenset[Atom], macros: Sequence[Macro] = (),
               progress: Callable[[str], None] | None = None) -> PlanResult:
