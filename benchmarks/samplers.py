@@ -79,21 +79,39 @@ def bench_samplers(b: int, n: int, reps: int) -> dict:
     return out
 
 
-def bench_ik(n: int) -> dict:
+def bench_ik(n: int, reps: int) -> dict:
+    """Solves/s of batched IK on ``n`` random reachable targets seeded at home, with and without
+    ``seed_first`` (side by side, median of ``reps`` calls each; first calls compile)."""
     lo, hi = panda.JOINT_LIMITS.T
     qs = np.random.default_rng(0).uniform(lo, hi, (n, panda.N_ARM))
     target = ik.fk_pose(jnp.asarray(qs))
-    t = time.perf_counter()
-    ik.solve_ik(jax.random.PRNGKey(0), target[:ik.IKConfig().chunk]).q.block_until_ready()
-    first = time.perf_counter() - t
-    t = time.perf_counter()
-    res = ik.solve_ik(jax.random.PRNGKey(1), target)
-    res.q.block_until_ready()
-    dt = time.perf_counter() - t
-    cfg = ik.IKConfig()
-    return {"targets": n, "solves_per_s": n / dt, "solved_fraction": float(res.ok.mean()),
-            "restarts": cfg.restarts, "iterations": cfg.iterations, "chunk": cfg.chunk,
-            "first_call_s": first}
+    out = {"targets": n, "reps": reps}
+    for name, cfg in (("seed_first", ik.IKConfig()),
+                      ("all_restarts", ik.IKConfig(seed_first=False))):
+        t = time.perf_counter()
+        ik.solve_ik(jax.random.PRNGKey(0), target, config=cfg).q.block_until_ready()
+        first = time.perf_counter() - t
+        times, solved = [], []
+        for r in range(reps):
+            t = time.perf_counter()
+            res = ik.solve_ik(jax.random.PRNGKey(1 + r), target, config=cfg)
+            res.q.block_until_ready()
+            times.append(time.perf_counter() - t)
+            solved.append(float(np.asarray(res.ok).mean()))
+        out[name] = {"solves_per_s": n / float(np.median(times)),
+                     "solved_fraction": float(np.mean(solved)), "restarts": cfg.restarts,
+                     "iterations": cfg.iterations, "chunk": cfg.chunk, "first_call_s": first}
+    out["speedup"] = out["seed_first"]["solves_per_s"] / out["all_restarts"]["solves_per_s"]
+    return out
+
+
+def print_ik(k: dict) -> None:
+    for name in ("seed_first", "all_restarts"):
+        r = k[name]
+        print(f"IK {name:12}: {r['solves_per_s']:7.0f} solves/s ({r['restarts']} restarts x "
+              f"{r['iterations']} steps), solved {r['solved_fraction']:.3f} of {k['targets']} "
+              f"random reachable targets; first call {r['first_call_s']:.1f} s")
+    print(f"IK seed_first / all_restarts: {k['speedup']:.1f}x")
 
 
 def grasp_goals(problem, key, max_goals: int) -> list[tuple[np.ndarray, str]]:
@@ -174,15 +192,24 @@ def bench_birrt(queries: int, budget: float) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
+    parser.add_argument("--ik-only", action="store_true",
+                        help="only the IK measurement, updating its entry in the JSON")
     args = parser.parse_args()
     b, n, reps = 8, 1024, (2 if args.quick else 5)
     t0 = time.perf_counter()
+    if args.ik_only:
+        result = json.loads(OUT.read_text()) if OUT.exists() else {}
+        result["ik"] = bench_ik(512 if args.quick else 1024, reps)
+        OUT.parent.mkdir(parents=True, exist_ok=True)
+        OUT.write_text(json.dumps(result, indent=2))
+        print_ik(result["ik"])
+        return
     result = {
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
                     "jax": jax.__version__, "backend": jax.default_backend()},
         "batch": {"states": b, "candidates_per_state": n, "reps": reps},
         "samplers": bench_samplers(b, n, reps),
-        "ik": bench_ik(512 if args.quick else 1024),
+        "ik": bench_ik(512 if args.quick else 1024, reps),
         "birrt": bench_birrt(6 if args.quick else 12, budget=5.0),
     }
     result["total_s"] = time.perf_counter() - t0
@@ -193,10 +220,8 @@ def main() -> None:
         for r in rows:
             print(f"{kind:8} {r['case']:40} {r['candidates_per_s']:10.0f} "
                   f"{r['valid_fraction']:7.3f} {r['first_call_s']:9.1f}")
-    k = result["ik"]
-    print(f"\nIK: {k['solves_per_s']:.0f} solves/s ({k['restarts']} restarts x "
-          f"{k['iterations']} steps), solved {k['solved_fraction']:.3f} of {k['targets']} "
-          f"random reachable targets; first call {k['first_call_s']:.1f} s")
+    print()
+    print_ik(result["ik"])
     print(f"\n{'BiRRT env':16} {'queries':>7} {'solved':>6} {'direct':>6} {'median s':>9} "
           f"{'p90 s':>7}")
     for env, r in result["birrt"]["per_env"].items():

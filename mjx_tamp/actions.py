@@ -51,9 +51,13 @@ class Motion:
     path_waypoints: int = 8
     path_resolution: float = 0.05  # rad of the largest joint change between collision checks
     push: PushConfig = PushConfig()
-    ik: IKConfig = IKConfig()
-    # configurations near one already solved (pre-grasp, lift, retreat) start from it
-    follow_ik: IKConfig = IKConfig(restarts=2, iterations=30)
+    # The seed first, then 8 restarts for its misses: 8 reached all of 1024 random reachable
+    # targets that the seed missed, and in planning ~87% of the misses are unreachable anyway
+    # (every restart of theirs is wasted), so 16 cost twice as much for nothing measurable.
+    ik: IKConfig = IKConfig(restarts=8)
+    # Configurations near one already solved (pre-grasp, lift, retreat, push waypoints) start
+    # from it and use the seed alone: in an edge solve the second restart reached 0 of 19,452.
+    follow_ik: IKConfig = IKConfig(restarts=1, iterations=30)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -4,7 +4,11 @@ Forward kinematics follows :data:`panda.DH` (modified Denavit-Hartenberg) exactl
 :func:`panda.forward_kinematics_np` does, so the JAX path, the NumPy reference and MuJoCo's
 ``tcp`` site agree. :func:`solve_ik` runs several restarts per target (the caller's seed
 configuration first, then uniform draws within the joint limits), a fixed number of damped
-least-squares steps each, and keeps per target the reachable restart closest to the seed.
+least-squares steps each, and keeps per target the reachable restart closest to the seed. With
+:attr:`IKConfig.seed_first` (the default) the seed alone is tried first and only the targets it
+does not reach get the restarts: on CPU a 256-target batch costs ~13x less with one restart than
+with 16, and the seed alone reached 87% of random reachable targets (measured in
+``benchmarks/ik.py``).
 
 Shapes never depend on data: targets are padded to a multiple of :attr:`IKConfig.chunk`, so one
 compile per configuration serves every batch size.
@@ -39,7 +43,9 @@ class IKConfig:
     ``restarts`` seeds per target (the first is the caller's seed); ``iterations`` damped
     least-squares steps per seed; ``damping`` lambda; ``max_step`` the largest joint change per
     step (rad); ``rot_weight`` metres per radian when mixing position and orientation errors;
-    ``chunk`` targets per compiled call; ``limit_margin`` keeps random seeds off the limits (rad).
+    ``chunk`` targets per compiled call; ``limit_margin`` keeps random seeds off the limits (rad);
+    ``seed_first``: solve from the seed alone first and restart only the targets it misses (a
+    target the seed reaches keeps the seed's solution, not the closest of all restarts).
     """
 
     restarts: int = 16
@@ -51,6 +57,7 @@ class IKConfig:
     limit_margin: float = 0.1
     pos_tol: float = POS_TOL
     rot_tol: float = ROT_TOL
+    seed_first: bool = True
 
     def __post_init__(self):
         if self.restarts < 1 or self.iterations < 1 or self.chunk < 1:
@@ -220,10 +227,32 @@ def solve_ik(key: Array, target: Pose, q_seed: Array | np.ndarray | None = None,
         raise ParameterError(f"q_seed must have shape (7,) or ({b}, 7), got {seed.shape}")
     lo, hi = panda.JOINT_LIMITS.T
     seed = np.clip(np.broadcast_to(seed, (b, panda.N_ARM)), lo, hi).astype(np.float32)
+    base = np.asarray(base_pos, np.float32)
+    if not (config.seed_first and config.restarts > 1):
+        return _solve_padded(key, pos, quat, seed, base, config)
+    first = _solve_padded(key, pos, quat, seed, base, dataclasses.replace(config, restarts=1))
+    miss = np.flatnonzero(~np.asarray(first.ok))
+    if miss.size == 0:
+        return first
+    # The misses in chunks of the next power of two (>= 8): few shapes, little padding.
+    chunk = min(config.chunk, max(8, 1 << int(np.ceil(np.log2(miss.size)))))
+    second = _solve_padded(jax.random.fold_in(key, 1), pos[miss], quat[miss], seed[miss], base,
+                           dataclasses.replace(config, chunk=chunk))
+    merged = []
+    for a, b2 in zip(first, second, strict=True):
+        a = np.array(a)  # a NumPy scatter: a jnp one compiles for every number of misses
+        a[miss] = np.asarray(b2)
+        merged.append(jnp.asarray(a))
+    return IKResult(*merged)
+
+
+def _solve_padded(key: Array, pos: np.ndarray, quat: np.ndarray, seed: np.ndarray,
+                  base: np.ndarray, config: IKConfig) -> IKResult:
+    """Targets padded to a multiple of ``config.chunk``, solved chunk by chunk."""
+    b = pos.shape[0]
     n = -(-b // config.chunk) * config.chunk
     pad = lambda x: np.concatenate([x, np.repeat(x[:1], n - b, 0)])  # noqa: E731
     pos, quat, seed = pad(pos), pad(quat), pad(seed)
-    base = np.asarray(base_pos, np.float32)
     keys = jax.random.split(key, n // config.chunk)
     parts = [
         _solve_chunk(keys[i], pos[s:s + config.chunk], quat[s:s + config.chunk],
