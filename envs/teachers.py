@@ -32,10 +32,11 @@ from mjx_tamp.sim.recording import Recording
 from mjx_tamp.sim.replay import Trajectory, execute
 from mjx_tamp.sim.scene import build_scene
 from mjx_tamp.sim.state import State
-from mjx_tamp.symbolic import abstract
+from mjx_tamp.symbolic import Pred, abstract
 
-IK_CONFIG = ik.IKConfig(restarts=16, iterations=100, chunk=1)
-"""One target per call (teachers chain their solutions), many restarts for hard poses."""
+IK_CONFIG = ik.IKConfig(restarts=16, iterations=100, chunk=1, seed_first=False)
+"""One target per call (teachers chain their solutions), many restarts for hard poses, the
+closest of all to the seed (the recorded demonstrations were made so)."""
 MAX_JOINT_JUMP = 0.6
 """Largest joint change (rad) between consecutive waypoints of a Cartesian line."""
 LINE_STEP = 0.02
@@ -165,6 +166,8 @@ class Run:
     problem: Problem
     state: State
     parts: tuple[Trajectory, ...] = ()
+    calls: tuple[ops.OperatorCall, ...] = ()
+    """The operator calls executed, in order (each holds its start state)."""
 
     @property
     def q(self) -> np.ndarray:
@@ -181,12 +184,16 @@ class Run:
     def atoms(self):
         return abstract(self.problem.scene, self.state)[0]
 
+    def held(self) -> tuple[str, ...]:
+        """The objects in the hand now: a move may touch them (the rollouts check this)."""
+        return tuple(a.args[0] for a in self.atoms() if a.pred is Pred.HOLDING)
+
 
 def run_call(run: Run, call: ops.OperatorCall) -> Run:
     """Executes one operator call (batch 1) and appends its trajectory."""
     end, traj = execute(run.problem.scene, run.state, call.program[0],
                         settle_max_s=call.timing.settle_max_s)
-    return Run(run.problem, end, run.parts + (traj,))
+    return Run(run.problem, end, run.parts + (traj,), run.calls + (call,))
 
 
 def transfer(q_from: np.ndarray, p_to, rot: np.ndarray, clear_z: float = CLEAR_Z,
@@ -222,7 +229,7 @@ def carry(run: Run, obj: str, pos, rot: np.ndarray, above: float = 0.06,
     g = held_pose(run, obj)
     p, r = tcp_for(np.asarray(pos) + np.array([0.0, 0.0, above]), rot, g)
     path, _ = transfer(run.q, p, r, clear_z=clear_z, symmetric=False)
-    run = run_call(run, ops.move(run.problem.scene, run.state, path[None], CLOSED,
+    run = run_call(run, ops.move(run.problem.scene, run.state, path[None], CLOSED, run.held(),
                                  timing=CARRY_TIMING))
     g = held_pose(run, obj)
     p, r = tcp_for(pos, rot, g)
@@ -262,7 +269,7 @@ def push(run: Run, path: np.ndarray, push_path: np.ndarray, grip: float, touch) 
 
 
 def move(run: Run, path: np.ndarray, grip: float) -> Run:
-    return run_call(run, ops.move(run.problem.scene, run.state, path[None], grip))
+    return run_call(run, ops.move(run.problem.scene, run.state, path[None], grip, run.held()))
 
 
 def held_pose(run: Run, obj: str) -> np.ndarray:

@@ -1,0 +1,72 @@
+"""The MJX and native backends agree, operator by operator, in every environment.
+
+The samples are the scripted teachers' steps (:mod:`envs.teachers`): each environment's
+mechanism performed once, 2-6 operator calls of every basis kind among them, including the
+contact-rich ones (the edge push, the hook's pull, the poke, the lever's weight drop). Each call
+starts from the state the teacher's native run reached before it, so errors do not accumulate;
+both backends roll it out (its program padded to the environment's longest, so one MJX compile
+serves the environment) and must agree on the failure reason, on the end positions of all objects
+within :data:`POS_TOL`, and on the contact-mode atoms.
+
+Measured (2026-12-15): the largest difference is the edge push (16 mm: the plate slides 20 cm
+over the table in float32 vs float64), every other step within 6 mm.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import envs
+from envs.teachers import demonstrate
+from mjx_tamp.robot.control import Program
+from mjx_tamp.sim.operators import OperatorCall
+from mjx_tamp.sim.rollout import rollout
+from mjx_tamp.symbolic.operators import OpKind
+
+POS_TOL = 0.02  # m, as in test_rollout: float32 MJX vs float64 native after contact
+KEY_PREDS = ("holding", "hand-empty", "on")
+BASIS_KINDS = set(OpKind) - {OpKind.MACRO}
+KINDS_SEEN: set[OpKind] = set()
+
+
+def padded(call: OperatorCall, n_wp: int) -> OperatorCall:
+    """``call`` with its program padded to ``n_wp`` waypoints by holding the last one."""
+    p = call.program
+    k = n_wp - p.n_waypoints
+    rep = lambda a: np.concatenate([a, np.repeat(a[:, -1:], k, 1)], 1)  # noqa: E731
+    return dataclasses.replace(call, program=Program(rep(p.q), rep(p.t), rep(p.grip), p.end))
+
+
+def key_atoms(atoms) -> set:
+    return {a for a in atoms if a.pred.value in KEY_PREDS}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env", envs.ALL)
+def test_teacher_steps_agree_between_backends(env):
+    _, run = demonstrate(env)
+    scene = run.problem.scene
+    n_wp = max(c.program.n_waypoints for c in run.calls)
+    for i, call in enumerate(run.calls):
+        call = padded(call, n_wp)
+        nat = rollout(scene, call, backend="mujoco")
+        mjx_ = rollout(scene, call, backend="mjx", chunk=2, progress=False)
+        step = f"{env} step {i} ({call.kind.name} {call.obj or ''})"
+        assert nat.reasons() == mjx_.reasons(), (step, nat.reasons(), mjx_.reasons())
+        assert nat.ok.all(), (step, nat.reasons())
+        for obj in scene.object_names:
+            a, _ = scene.object_pose(nat.state.qpos[0], obj)
+            b, _ = scene.object_pose(mjx_.state.qpos[0], obj)
+            assert np.abs(a - b).max() < POS_TOL, (step, obj, a, b)
+        assert key_atoms(nat.atoms[0]) == key_atoms(mjx_.atoms[0]), (
+            step, sorted(map(str, key_atoms(nat.atoms[0]) ^ key_atoms(mjx_.atoms[0]))))
+        KINDS_SEEN.add(call.kind)
+
+
+@pytest.mark.slow
+def test_the_teachers_cover_every_operator_kind():
+    """Runs after the agreement tests (file order): together they compared every kind."""
+    if len(KINDS_SEEN) == 0:
+        pytest.skip("the agreement tests did not run")
+    assert KINDS_SEEN == BASIS_KINDS, sorted(k.name for k in BASIS_KINDS - KINDS_SEEN)
