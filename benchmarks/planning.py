@@ -18,6 +18,7 @@ import dataclasses
 import json
 import platform
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -113,19 +114,25 @@ def main(argv=None) -> int:
     p.add_argument("--modes", nargs="*", default=["basis", "macro"])
     p.add_argument("--sequential", action="store_true", help="also run the sequential baseline")
     p.add_argument("--budget", type=int, default=20_000)
+    p.add_argument("--time-limit", type=float, default=None,
+                   help="seconds per solve (default 300 with --quick, else 1200)")
+    p.add_argument("--first-object", action="store_true",
+                   help="only each environment's default object (as --quick does)")
+    p.add_argument("--out", type=Path, default=RESULTS / "planning.json")
     args = p.parse_args(argv)
     enable_compilation_cache()
     n_seeds = args.seeds or (2 if args.quick else 20)
     cfg = PlannerConfig(particles=32, candidates=8, rounds=6, budget=args.budget,
                         backend="mujoco", max_skeletons=8,
-                        time_limit_s=300.0 if args.quick else 1200.0)
+                        time_limit_s=args.time_limit or (300.0 if args.quick else 1200.0))
     rows = []
-    RESULTS.mkdir(parents=True, exist_ok=True)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
     header = {"machine": platform.platform(), "processor": platform.processor(),
               "date": time.strftime("%Y-%m-%d"), "quick": args.quick,
+              "argv": sys.argv[1:] if argv is None else list(argv),
               "config": {k: v for k, v in vars(cfg).items() if k != "motion"}}
     for env in args.envs:
-        objs = envs.variants(env)[:1] if args.quick else envs.variants(env)
+        objs = envs.variants(env)[:1] if args.quick or args.first_object else envs.variants(env)
         for obj in objs:
             for mode in args.modes:
                 runs, seq = [], []
@@ -146,9 +153,8 @@ def main(argv=None) -> int:
                 rows.append(row)
                 print(json.dumps({k: v for k, v in row.items() if "runs" not in k}), flush=True)
                 # written after every row, so an interrupted run keeps what it measured
-                (RESULTS / "planning.json").write_text(json.dumps([{"header": header}] + rows,
-                                                                  indent=1))
-    plot(rows, RESULTS / "planning_samplers.png")
+                args.out.write_text(json.dumps([{"header": header}] + rows, indent=1))
+    plot(rows, args.out.with_name(args.out.stem + "_samplers.png"))
     print(f"\n{'env':<15}{'obj':<13}{'mode':<7}{'success':>8}{'med samples':>12}"
           f"{'p90':>8}{'med wall s':>11}{'seq wall s':>11}")
     for r in rows:
