@@ -6,8 +6,9 @@ particles (states). Per basis operator (a macro contributes its steps, with the 
 steps name): the operator's samplers draw candidates for every particle, the cheap checks drop
 those without IK solutions or a collision-free approach (:mod:`mjx_tamp.actions`), the rest are
 simulated in one batched rollout, and the particles whose settled state shows the operator's
-effects (its add effects, the gripper state it predicts, a moved target for move-with-contact)
-go on, resampled back to N. The first particle whose final state satisfies the goal is the plan.
+effects (its add effects, the gripper state it predicts, a moved target for move-with-contact,
+and, with the hand empty, no object left touching the hand, which might be propping it up) go
+on, resampled back to N. The first particle whose final state satisfies the goal is the plan.
 
 Every sampler call, cheap-check rejection and rollout is counted per operator and sampler, and
 the search stops when the sample budget (rolled-out samples) or the time limit is spent.
@@ -41,6 +42,7 @@ from mjx_tamp.symbolic import (
     basis_schemas,
     ground_all,
     ground_op,
+    leaning_on_hand,
     macro_parts,
     object_types,
     planning_atoms,
@@ -205,7 +207,7 @@ def _distinct(gen, init: frozenset[Atom], macros: Mapping[str, Macro],
 def _effects_hold(op: GroundOp, before: frozenset[Atom], after: frozenset[Atom],
                   q_before: np.ndarray, q_after: np.ndarray, scene: Scene) -> bool:
     now = symbolic_state(after)
-    if not op.add - planning_atoms(op.add) <= now:
+    if not op.add - planning_atoms(op.add) <= now or leaning_on_hand(after, scene.object_names):
         return False
     expected = op.apply(symbolic_state(before))
     grip = (Pred.HOLDING, Pred.HAND_EMPTY)

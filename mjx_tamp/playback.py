@@ -16,7 +16,7 @@ import numpy as np
 from mjx_tamp.sim.replay import Trajectory, execute
 from mjx_tamp.sim.scene import Scene
 from mjx_tamp.sim.state import State
-from mjx_tamp.symbolic import Atom, abstract
+from mjx_tamp.symbolic import Atom, abstract, leaning_on_hand
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -27,9 +27,12 @@ class Replay:
     step_ends: list[int]
     end_state: State
     atoms: frozenset[Atom]
+    leaning: tuple[str, ...] = ()
+    """Objects touching the empty hand at the end (:func:`~mjx_tamp.symbolic.leaning_on_hand`)."""
 
     def reaches(self, goal: frozenset[Atom]) -> bool:
-        return goal <= self.atoms
+        """The goal holds at the end, and not only because the empty hand props something up."""
+        return goal <= self.atoms and not self.leaning
 
 
 def replay_plan(scene: Scene, init: State, steps: Sequence, settle_max_s: float = 1.0,
@@ -47,7 +50,8 @@ def replay_plan(scene: Scene, init: State, steps: Sequence, settle_max_s: float 
         ends.append(total - 1)
     traj = Trajectory.concatenate(parts) if parts else Trajectory(
         state.qpos[None], state.qvel[None], np.zeros(1), float(scene.model.opt.timestep))
-    return Replay(traj, ends, state, abstract(scene, state)[0])
+    atoms = abstract(scene, state)[0]
+    return Replay(traj, ends, state, atoms, leaning_on_hand(atoms, scene.object_names))
 
 
 def render_replay(scene: Scene, replay: Replay, gif: str | Path | None = None,

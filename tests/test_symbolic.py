@@ -181,3 +181,31 @@ def test_real_problems_yield_the_known_skeletons(name, initial_atoms):
     assert EXPECTED[name] in [str(s[0]) for s in shortest]
     for s in shortest:
         assert p.goal <= replay(init, s)
+
+
+def test_an_object_touching_the_empty_hand_is_leaning_on_it():
+    from mjx_tamp.planner import _effects_hold
+    from mjx_tamp.symbolic import hand_empty, holding, in_contact, leaning_on_hand, on
+
+    objects = ("cube", "wooden_stick")
+    propped = frozenset({hand_empty(), on("cube", "slope"), in_contact("cube", "gripper"),
+                         in_contact("gripper", "wooden_stick"), in_contact("gripper", "table"),
+                         in_contact("gripper", "slope")})
+    assert leaning_on_hand(propped, objects) == ("cube", "wooden_stick")  # not table or slope
+    assert leaning_on_hand(propped - {in_contact("cube", "gripper"),
+                                      in_contact("gripper", "wooden_stick")}, objects) == ()
+    held = frozenset({holding("cube"), in_contact("cube", "gripper")})
+    assert leaning_on_hand(held, objects) == ()  # a held object touches the hand by definition
+
+    # The planner does not count a place whose object rests on the open hand.
+    problem = envs.make("slope_blocker", None, 0)
+    place = next(op for op in ground_all(list(basis_schemas().values()),
+                                         object_types(problem.scene))
+                 if str(op) == "place(cube, slope)")
+    before = frozenset({holding("cube"), reachable("cube"), on("wooden_stick", "slope")})
+    after = propped - {in_contact("gripper", "wooden_stick")} | {reachable("cube"),
+                                                                 on("wooden_stick", "slope")}
+    q = problem.state.qpos
+    assert not _effects_hold(place, before, after, q, q, problem.scene)
+    assert _effects_hold(place, before, after - {in_contact("cube", "gripper")}, q, q,
+                         problem.scene)

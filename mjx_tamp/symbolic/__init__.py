@@ -1,6 +1,11 @@
 """Typed atoms and the contact-mode abstraction."""
 
-from mjx_tamp.symbolic.abstraction import abstract, atoms_from_contacts, finger_gap
+from mjx_tamp.symbolic.abstraction import (
+    abstract,
+    atoms_from_contacts,
+    finger_gap,
+    leaning_on_hand,
+)
 from mjx_tamp.symbolic.atoms import (
     Atom,
     Pred,
@@ -22,6 +27,7 @@ __all__ = [
     "hand_empty",
     "holding",
     "in_contact",
+    "leaning_on_hand",
     "on",
     "reachable",
 ]

@@ -11,6 +11,8 @@ what a grasp or a gripper push needs.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -18,7 +20,7 @@ from scipy.spatial.transform import Rotation
 from mjx_tamp.robot import panda
 from mjx_tamp.sim.scene import GRIPPER, Scene
 from mjx_tamp.sim.state import State
-from mjx_tamp.symbolic.atoms import Atom, hand_empty, holding, in_contact, on, reachable
+from mjx_tamp.symbolic.atoms import Atom, Pred, hand_empty, holding, in_contact, on, reachable
 
 CONTACT_DIST = 2e-3
 """A geom pair counts as touching when its signed distance is below this (m)."""
@@ -119,5 +121,17 @@ def abstract(scene: Scene, states: State) -> list[frozenset[Atom]]:
     return out
 
 
+def leaning_on_hand(atoms: frozenset[Atom], objects: Iterable[str]) -> tuple[str, ...]:
+    """The movable ``objects`` touching the gripper while the hand is empty: they may rest on it,
+    so the state they are in would not outlast the hand moving away (a cube released on a slope
+    and held up by the open fingers). Empty when the hand holds something; the table and the
+    fixtures do not count."""
+    if hand_empty() not in atoms:
+        return ()
+    movable = set(objects)
+    return tuple(sorted(o for a in atoms if a.pred is Pred.IN_CONTACT and GRIPPER in a.args
+                        for o in a.args if o != GRIPPER and o in movable))
+
+
 __all__ = ["GRIPPER", "abstract", "atoms_from_contacts", "contacts_of", "finger_gap",
-           "reach_distance"]
+           "leaning_on_hand", "reach_distance"]
