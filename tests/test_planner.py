@@ -3,6 +3,7 @@ plans that replay to the goal in native MuJoCo, and clear failures for unsolvabl
 
 import dataclasses
 
+import numpy as np
 import pytest
 
 import envs
@@ -10,7 +11,11 @@ from envs.macros import reference_macro
 from mjx_tamp.errors import ConfigError, PlanningError
 from mjx_tamp.planner import Failure, Planner, PlannerConfig
 from mjx_tamp.playback import replay_plan
-from mjx_tamp.symbolic import on
+from mjx_tamp.robot import panda
+from mjx_tamp.sim import operators as ops
+from mjx_tamp.sim.replay import execute
+from mjx_tamp.sim.state import State
+from mjx_tamp.symbolic import abstract, hand_empty, on
 
 CONFIG = PlannerConfig(particles=32, candidates=8, rounds=6, budget=4000, backend="mujoco",
                        max_skeletons=6, seed=0)
@@ -26,10 +31,24 @@ def test_each_environment_is_solved_with_its_macro_and_replays(name):
     assert result.rolled_out <= CONFIG.budget
     replay = replay_plan(problem.scene, problem.state, result.steps)
     assert replay.reaches(problem.goal), sorted(map(str, replay.atoms))
+    if hand_empty() in problem.goal:  # the goal outlasts the arm: take it away, let it settle
+        atoms = without_the_arm(problem.scene, replay.end_state)
+        assert problem.goal <= atoms, sorted(map(str, atoms))
     # the accounting adds up
-    ops = result.accounting[-1]
-    assert sum(o.rolled_out for o in ops) <= result.rolled_out
-    assert all(o.drawn >= o.sampler_rejected + o.ik_rejected for o in ops)
+    acc = result.accounting[-1]
+    assert sum(o.rolled_out for o in acc) <= result.rolled_out
+    assert all(o.drawn >= o.sampler_rejected + o.ik_rejected for o in acc)
+
+
+def without_the_arm(scene, state: State):
+    """The atoms after the arm is moved home at once (whatever it propped up is let go) and the
+    scene has settled again (up to 2 s)."""
+    qpos = np.array(state.qpos)
+    qpos[scene.arm_qpos_adr] = panda.HOME
+    qvel = np.zeros_like(np.asarray(state.qvel))
+    call = ops.move(scene, State(qpos[None], qvel[None]), panda.HOME[None, None])
+    end, _ = execute(scene, State(qpos, qvel), call.program[0], settle_max_s=2.0)
+    return abstract(scene, end)[0]
 
 
 def test_a_goal_no_skeleton_reaches_fails_at_once():

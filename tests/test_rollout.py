@@ -244,7 +244,7 @@ def test_rollout_logs_the_auto_choice(hook, calls, caplog):
 
 @pytest.mark.slow
 def test_4096_samples_in_one_mjx_call(hook):
-    timing = ops.Timing(hold_s=0.0, settle_max_s=0.05)
+    timing = ops.Timing(hold_s=0.0, settle_max_s=0.1)  # two rest tests: the shortest settle
     start = batch(hook.state, 4096)
     q = np.asarray(hook.state.qpos)[hook.scene.arm_qpos_adr]
     call = ops.move(hook.scene, start, q[None, None], timing=timing)

@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 
 from mjx_tamp.robot.control import Program, reference_ctrl
-from mjx_tamp.sim.rollout import Limits, _at_rest, _consts, physics_model
+from mjx_tamp.sim.rollout import BLOCK_STEPS, Limits, _at_rest, _consts, physics_model
 from mjx_tamp.sim.scene import Scene
 from mjx_tamp.sim.state import State
 
@@ -55,6 +55,7 @@ def execute(scene: Scene, state: State, program: Program, settle_max_s: float = 
     n_max = n_motion + int(np.ceil(settle_max_s / dt)) if n_steps is None else int(n_steps)
     consts = _consts(scene, limits)  # the rollout backends' rest test, not a copy of it
     qs, vs, gs = [], [], []
+    was_rest = False
     for i in range(n_max):
         ctrl = reference_ctrl(program, i * dt)
         d.ctrl[:] = ctrl
@@ -62,9 +63,12 @@ def execute(scene: Scene, state: State, program: Program, settle_max_s: float = 
         qs.append(d.qpos.copy())
         vs.append(d.qvel.copy())
         gs.append(float(ctrl[-1]))
-        if n_steps is None and i >= n_motion and i % 10 == 9 and \
-                _at_rest(consts, limits, d.qvel, np):
-            break
+        if n_steps is None and i % BLOCK_STEPS == BLOCK_STEPS - 1:
+            # the backends' rule: at rest at two consecutive block ends after the motion
+            rest_now = i + 1 >= n_motion and bool(_at_rest(consts, limits, d.qvel, np))
+            if rest_now and was_rest:
+                break
+            was_rest = rest_now
         if not np.all(np.isfinite(d.qpos)):
             break
     traj = Trajectory(np.array(qs), np.array(vs), np.array(gs), dt)

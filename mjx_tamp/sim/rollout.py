@@ -50,7 +50,9 @@ from mjx_tamp.symbolic.atoms import Atom
 _log = logging.getLogger(__name__)
 
 BLOCK_STEPS = 10
-"""Rest and timeout are tested at the end of every block of this many control steps."""
+"""Rest and timeout are tested at the end of every block of this many control steps. The
+scene is settled when the rest test holds at two consecutive block ends: a single test passed
+for a cube released at zero speed on a slope, which then slid off (it was still at 1.3 cm/s)."""
 
 
 class Backend(enum.Enum):
@@ -281,18 +283,20 @@ def _mjx_sample(mx, d0, c: _Consts, limits: Limits, dt: float, qpos, qvel, prog:
         return (d, i + 1, jnp.where(reason == 0, code, reason)), None
 
     def block(carry):
-        d, i, reason, _, _ = carry
+        d, i, reason, _, _, was_rest = carry
         (d2, i2, r2), _ = lax.scan(step, (d, i, reason), None, length=BLOCK_STEPS)
         failed = r2 != 0
-        rest = _at_rest(c, limits, d2.qvel, jnp) & (i2 >= end_step) & ~failed
+        rest_now = _at_rest(c, limits, d2.qvel, jnp) & (i2 >= end_step) & ~failed
+        rest = rest_now & was_rest
         d_new = jax.tree_util.tree_map(lambda a, b: jnp.where(failed, a, b), d, d2)
         i_new = jnp.where(failed, i, i2)
         done = failed | rest | (i2 >= last_step)
-        return d_new, i_new, r2, done, rest
+        return d_new, i_new, r2, done, rest, rest_now
 
     code0 = _state_code(c, limits, qpos, qvel, jnp)
-    init = (d, jnp.int32(0), code0.astype(jnp.int32), code0 != 0, jnp.bool_(False))
-    d, i, reason, _, settled = lax.while_loop(lambda s: ~s[3], block, init)
+    init = (d, jnp.int32(0), code0.astype(jnp.int32), code0 != 0, jnp.bool_(False),
+            jnp.bool_(False))
+    d, i, reason, _, settled, _ = lax.while_loop(lambda s: ~s[3], block, init)
     reason = jnp.where((reason == 0) & ~settled, int(Reason.UNSETTLED), reason)
     con = d._impl.contact
     return d.qpos, d.qvel, reason, settled, i, con.geom, con.frame[:, 0, :], con.dist
@@ -573,6 +577,7 @@ def native_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), 
     qvel = np.array(call.start.qvel, dtype=np.float64)
     reason = _state_code(c, limits, qpos, qvel, np).astype(np.int8)
     settled = np.zeros(n, bool)
+    was_rest = np.zeros(n, bool)  # the rest test held at the previous block end
     steps = np.zeros(n, np.int64)
     done = reason != 0
     nstate = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)
@@ -600,7 +605,7 @@ def native_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), 
                 length = int(min(length, last[act].max() - i0.min()))
                 sim_steps += length * act.size
                 _native_piece(scene, nm, c, limits, prog, act, i0, length, qpos, qvel, reason,
-                              settled, steps, done, end, last, allowed, nstate)
+                              settled, was_rest, steps, done, end, last, allowed, nstate)
             bar.update(1)
     reason = np.where((reason == 0) & ~settled, int(Reason.UNSETTLED), reason).astype(np.int8)
     atoms = abstract(scene, State(qpos, qvel))
@@ -609,7 +614,7 @@ def native_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), 
 
 
 def _native_piece(scene, nm, c, limits, prog, act, i0, length, qpos, qvel, reason, settled,
-                  steps, done, end, last, allowed, nstate):
+                  was_rest, steps, done, end, last, allowed, nstate):
     """Simulates samples ``act`` for ``length`` steps from step ``i0`` and updates the arrays."""
     m = nm.model
     nq, nv = scene.nq, scene.nv
@@ -644,9 +649,11 @@ def _native_piece(scene, nm, c, limits, prog, act, i0, length, qpos, qvel, reaso
                 break
             qpos[j], qvel[j] = tq[r, blk], tv[r, blk]
             steps[j] = i_end
-            if at_rest[r, blk] and i_end >= end[j]:
+            rest_now = bool(at_rest[r, blk]) and i_end >= end[j]
+            if rest_now and was_rest[j]:
                 settled[j] = done[j] = True
                 break
+            was_rest[j] = rest_now
             if i_end >= last[j]:
                 done[j] = True
                 break
