@@ -85,6 +85,18 @@ def summarise(rows: list[dict]) -> dict:
             "median_wall_s": statistics.median(walls) if ok else None}
 
 
+def make_row(env: str, obj: str, mode: str, runs: list[dict], seq: list[dict]) -> dict:
+    ok = [r for r in runs if r["success"]]
+    row = {"env": env, "obj": obj, "mode": mode, **summarise(runs),
+           "drawn_median": {k: statistics.median([r["drawn"].get(k, 0) for r in ok])
+                            for k in {k for r in runs for k in r["drawn"]}} if ok else {},
+           "runs": runs}
+    if seq:
+        row["sequential"] = summarise(seq)
+        row["sequential_runs"] = seq
+    return row
+
+
 def plot(rows: list[dict], path: Path) -> None:
     import matplotlib
 
@@ -111,6 +123,7 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true")
     p.add_argument("--envs", nargs="*", default=list(envs.ALL))
     p.add_argument("--seeds", type=int, default=None)
+    p.add_argument("--seed-start", type=int, default=0, help="first seed (to extend a run)")
     p.add_argument("--modes", nargs="*", default=["basis", "macro"])
     p.add_argument("--sequential", action="store_true", help="also run the sequential baseline")
     p.add_argument("--budget", type=int, default=20_000)
@@ -119,6 +132,8 @@ def main(argv=None) -> int:
     p.add_argument("--first-object", action="store_true",
                    help="only each environment's default object (as --quick does)")
     p.add_argument("--out", type=Path, default=RESULTS / "planning.json")
+    p.add_argument("--append", action="store_true",
+                   help="merge into --out: the new seeds join the same rows' earlier ones")
     args = p.parse_args(argv)
     enable_compilation_cache()
     n_seeds = args.seeds or (2 if args.quick else 20)
@@ -126,34 +141,42 @@ def main(argv=None) -> int:
                         backend="mujoco", max_skeletons=8,
                         time_limit_s=args.time_limit or (300.0 if args.quick else 1200.0))
     rows = []
+    earlier, earlier_header = {}, None
+    if args.append and args.out.exists():
+        old = json.loads(args.out.read_text())
+        earlier_header = old[0]["header"]
+        for r in old[1:]:
+            earlier[r["env"], r["obj"], r["mode"]] = r
     args.out.parent.mkdir(parents=True, exist_ok=True)
     header = {"machine": platform.platform(), "processor": platform.processor(),
               "date": time.strftime("%Y-%m-%d"), "quick": args.quick,
               "argv": sys.argv[1:] if argv is None else list(argv),
               "config": {k: v for k, v in vars(cfg).items() if k != "motion"}}
+    if earlier_header is not None:
+        header["appended_to"] = earlier_header
+    kept = list(earlier.values())
     for env in args.envs:
         objs = envs.variants(env)[:1] if args.quick or args.first_object else envs.variants(env)
         for obj in objs:
             for mode in args.modes:
                 runs, seq = [], []
-                for seed in range(n_seeds):
+                for seed in range(args.seed_start, args.seed_start + n_seeds):
                     problem = envs.make(env, obj, seed)
                     runs.append(batched(problem, mode, dataclasses.replace(cfg, seed=seed)))
                     if args.sequential:
                         seq.append(sequential(problem, mode, dataclasses.replace(cfg, seed=seed)))
-                row = {"env": env, "obj": obj, "mode": mode, **summarise(runs),
-                       "drawn_median": {k: statistics.median([r["drawn"].get(k, 0)
-                                                              for r in runs if r["success"]])
-                                        for k in {k for r in runs for k in r["drawn"]}}
-                       if any(r["success"] for r in runs) else {},
-                       "runs": runs}
-                if seq:
-                    row["sequential"] = summarise(seq)
-                    row["sequential_runs"] = seq
+                key = (env, obj, mode)
+                if key in earlier:  # --append: this row's earlier seeds come first
+                    runs = earlier[key].get("runs", []) + runs
+                    seq = earlier[key].get("sequential_runs", []) + seq
+                row = make_row(env, obj, mode, runs, seq)
                 rows.append(row)
                 print(json.dumps({k: v for k, v in row.items() if "runs" not in k}), flush=True)
                 # written after every row, so an interrupted run keeps what it measured
-                args.out.write_text(json.dumps([{"header": header}] + rows, indent=1))
+                kept = [r for k, r in earlier.items() if k not in {(x["env"], x["obj"], x["mode"])
+                                                                   for x in rows}]
+                args.out.write_text(json.dumps([{"header": header}] + kept + rows, indent=1))
+    rows = kept + rows
     plot(rows, args.out.with_name(args.out.stem + "_samplers.png"))
     print(f"\n{'env':<15}{'obj':<13}{'mode':<7}{'success':>8}{'med samples':>12}"
           f"{'p90':>8}{'med wall s':>11}{'seq wall s':>11}")
