@@ -85,6 +85,10 @@ def summarise(rows: list[dict]) -> dict:
             "median_wall_s": statistics.median(walls) if ok else None}
 
 
+def _num(x) -> str:
+    return "-" if x is None else f"{x:.0f}"
+
+
 def make_row(env: str, obj: str, mode: str, runs: list[dict], seq: list[dict]) -> dict:
     ok = [r for r in runs if r["success"]]
     row = {"env": env, "obj": obj, "mode": mode, **summarise(runs),
@@ -183,7 +187,7 @@ def main(argv=None) -> int:
     for r in rows:
         seq = r.get("sequential", {})
         print(f"{r['env']:<15}{r['obj']:<13}{r['mode']:<7}{r['success_rate']:>8.2f}"
-              f"{r['median_samples'] or '-':>12}{r['p90_samples'] or '-':>8}"
+              f"{_num(r['median_samples']):>12}{_num(r['p90_samples']):>8}"
               f"{(round(r['median_wall_s'], 1) if r['median_wall_s'] else '-'):>11}"
               f"{(round(seq['median_wall_s'], 1) if seq.get('median_wall_s') else '-'):>11}")
     return 0
