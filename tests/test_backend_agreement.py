@@ -19,8 +19,6 @@ import pytest
 
 import envs
 from envs.teachers import demonstrate
-from mjx_tamp.robot.control import Program
-from mjx_tamp.sim.operators import OperatorCall
 from mjx_tamp.sim.rollout import rollout
 from mjx_tamp.symbolic.operators import OpKind
 
@@ -28,14 +26,6 @@ POS_TOL = 0.02  # m, as in test_rollout: float32 MJX vs float64 native after con
 KEY_PREDS = ("holding", "hand-empty", "on")
 BASIS_KINDS = set(OpKind) - {OpKind.MACRO}
 KINDS_SEEN: set[OpKind] = set()
-
-
-def padded(call: OperatorCall, n_wp: int) -> OperatorCall:
-    """``call`` with its program padded to ``n_wp`` waypoints by holding the last one."""
-    p = call.program
-    k = n_wp - p.n_waypoints
-    rep = lambda a: np.concatenate([a, np.repeat(a[:, -1:], k, 1)], 1)  # noqa: E731
-    return dataclasses.replace(call, program=Program(rep(p.q), rep(p.t), rep(p.grip), p.end))
 
 
 def key_atoms(atoms) -> set:
@@ -49,7 +39,7 @@ def test_teacher_steps_agree_between_backends(env):
     scene = run.problem.scene
     n_wp = max(c.program.n_waypoints for c in run.calls)
     for i, call in enumerate(run.calls):
-        call = padded(call, n_wp)
+        call = dataclasses.replace(call, program=call.program.padded(n_wp))
         nat = rollout(scene, call, backend="mujoco")
         mjx_ = rollout(scene, call, backend="mjx", chunk=2, progress=False)
         step = f"{env} step {i} ({call.kind.name} {call.obj or ''})"

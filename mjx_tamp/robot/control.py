@@ -56,6 +56,17 @@ class Program:
     def __getitem__(self, idx) -> Program:
         return Program(self.q[idx], self.t[idx], self.grip[idx], self.end[idx])
 
+    def padded(self, n_waypoints: int) -> Program:
+        """The same programs (batched, NumPy) with ``n_waypoints`` waypoints: the last one is
+        held, which changes neither the reference nor the end time."""
+        k = n_waypoints - self.n_waypoints
+        if k < 0:
+            raise ParameterError(f"cannot pad {self.n_waypoints} waypoints to {n_waypoints}")
+        if k == 0:
+            return self
+        hold = lambda a: np.concatenate([a, np.repeat(a[:, -1:], k, 1)], 1)  # noqa: E731
+        return Program(hold(self.q), hold(self.t), hold(self.grip), self.end)
+
 
 def reference(program: Program, time, xp=np):
     """The controller's reference at ``time``.

@@ -149,12 +149,7 @@ def assemble(q: np.ndarray, grip: np.ndarray, speeds: np.ndarray, hold_s: float,
         dur[:, i] = s
     t = np.concatenate([np.zeros((b, 1)), np.cumsum(dur, -1)], -1)
     end = t[:, -1] + hold_s
-    pad = -w % WAYPOINT_BUCKET
-    if pad:
-        q = np.concatenate([q, np.repeat(q[:, -1:], pad, 1)], 1)
-        t = np.concatenate([t, np.repeat(t[:, -1:], pad, 1)], 1)
-        grip = np.concatenate([grip, np.repeat(grip[:, -1:], pad, 1)], 1)
-    return Program(q, t, grip, end)
+    return Program(q, t, grip, end).padded(w + -w % WAYPOINT_BUCKET)
 
 
 def _arm(scene: Scene, start: State) -> np.ndarray:
