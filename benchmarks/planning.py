@@ -144,13 +144,12 @@ def main(argv=None) -> int:
     cfg = PlannerConfig(particles=32, candidates=8, rounds=6, budget=args.budget,
                         backend="mujoco", max_skeletons=8,
                         time_limit_s=args.time_limit or (300.0 if args.quick else 1200.0))
-    rows = []
-    earlier, earlier_header = {}, None
+    rows: dict[tuple[str, str, str], dict] = {}  # (env, obj, mode) -> row, in file order
+    earlier_header = None
     if args.append and args.out.exists():
         old = json.loads(args.out.read_text())
         earlier_header = old[0]["header"]
-        for r in old[1:]:
-            earlier[r["env"], r["obj"], r["mode"]] = r
+        rows = {(r["env"], r["obj"], r["mode"]): r for r in old[1:]}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     header = {"machine": platform.platform(), "processor": platform.processor(),
               "date": time.strftime("%Y-%m-%d"), "quick": args.quick,
@@ -158,7 +157,6 @@ def main(argv=None) -> int:
               "config": {k: v for k, v in vars(cfg).items() if k != "motion"}}
     if earlier_header is not None:
         header["appended_to"] = earlier_header
-    kept = list(earlier.values())
     for env in args.envs:
         objs = envs.variants(env)[:1] if args.quick or args.first_object else envs.variants(env)
         for obj in objs:
@@ -170,17 +168,14 @@ def main(argv=None) -> int:
                     if args.sequential:
                         seq.append(sequential(problem, mode, dataclasses.replace(cfg, seed=seed)))
                 key = (env, obj, mode)
-                if key in earlier:  # --append: this row's earlier seeds come first
-                    runs = earlier[key].get("runs", []) + runs
-                    seq = earlier[key].get("sequential_runs", []) + seq
-                row = make_row(env, obj, mode, runs, seq)
-                rows.append(row)
+                if key in rows:  # --append: this row's earlier seeds come first
+                    runs = rows[key].get("runs", []) + runs
+                    seq = rows[key].get("sequential_runs", []) + seq
+                row = rows[key] = make_row(env, obj, mode, runs, seq)
                 print(json.dumps({k: v for k, v in row.items() if "runs" not in k}), flush=True)
                 # written after every row, so an interrupted run keeps what it measured
-                kept = [r for k, r in earlier.items() if k not in {(x["env"], x["obj"], x["mode"])
-                                                                   for x in rows}]
-                args.out.write_text(json.dumps([{"header": header}] + kept + rows, indent=1))
-    rows = kept + rows
+                args.out.write_text(json.dumps([{"header": header}, *rows.values()], indent=1))
+    rows = list(rows.values())
     plot(rows, args.out.with_name(args.out.stem + "_samplers.png"))
     print(f"\n{'env':<15}{'obj':<13}{'mode':<7}{'success':>8}{'med samples':>12}"
           f"{'p90':>8}{'med wall s':>11}{'seq wall s':>11}")
