@@ -185,7 +185,7 @@ def test_real_problems_yield_the_known_skeletons(name, initial_atoms):
 
 def test_an_object_touching_the_empty_hand_is_leaning_on_it():
     from mjx_tamp.planner import _effects_hold
-    from mjx_tamp.symbolic import hand_empty, holding, in_contact, leaning_on_hand, on
+    from mjx_tamp.symbolic import in_contact, leaning_on_hand
 
     objects = ("cube", "wooden_stick")
     propped = frozenset({hand_empty(), on("cube", "slope"), in_contact("cube", "gripper"),

@@ -6,9 +6,9 @@ Forward kinematics follows :data:`panda.DH` (modified Denavit-Hartenberg) exactl
 configuration first, then uniform draws within the joint limits), a fixed number of damped
 least-squares steps each, and keeps per target the reachable restart closest to the seed. With
 :attr:`IKConfig.seed_first` (the default) the seed alone is tried first and only the targets it
-does not reach get the restarts: on CPU a 256-target batch costs ~13x less with one restart than
-with 16, and the seed alone reached 87% of random reachable targets (measured in
-``benchmarks/ik.py``).
+does not reach get the restarts: on 1024 random reachable targets seeded at home this solved
+774 targets/s against 226 with all 16 restarts for every target, both reaching 0.998-0.999 of
+them (``python benchmarks/samplers.py --ik-only``).
 
 Shapes never depend on data: targets are padded to a multiple of :attr:`IKConfig.chunk`, so one
 compile per configuration serves every batch size.
