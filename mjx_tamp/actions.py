@@ -169,7 +169,8 @@ class Proposer:
             flat = np.sort(np.random.default_rng(seed).choice(flat, width, replace=False))
         if len(flat) == 0:
             return Proposal(None, flat, {}, stats)
-        # Padded to a fixed width so every array op below keeps one shape (one compile).
+        # Padded to a power of two (>= 8): few shapes to compile, few duplicates to solve IK for.
+        width = min(width, max(8, 1 << int(np.ceil(np.log2(len(flat))))))
         real = np.arange(width) < len(flat)
         flat = np.resize(flat, width)
         parent = flat // n_cand

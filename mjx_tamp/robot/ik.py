@@ -10,8 +10,9 @@ does not reach get the restarts: on 1024 random reachable targets seeded at home
 774 targets/s against 226 with all 16 restarts for every target, both reaching 0.998-0.999 of
 them (``python benchmarks/samplers.py --ik-only``).
 
-Shapes never depend on data: targets are padded to a multiple of :attr:`IKConfig.chunk`, so one
-compile per configuration serves every batch size.
+Shapes barely depend on data: targets are padded to a multiple of :attr:`IKConfig.chunk` (with
+``seed_first``, a small batch to the next power of two), so a few compiles per configuration
+serve every batch size.
 """
 
 from __future__ import annotations
@@ -228,22 +229,29 @@ def solve_ik(key: Array, target: Pose, q_seed: Array | np.ndarray | None = None,
     lo, hi = panda.JOINT_LIMITS.T
     seed = np.clip(np.broadcast_to(seed, (b, panda.N_ARM)), lo, hi).astype(np.float32)
     base = np.asarray(base_pos, np.float32)
-    if not (config.seed_first and config.restarts > 1):
+    if config.restarts == 1:  # nothing random: the chunk (the padding) cannot change a result
+        return _solve_padded(key, pos, quat, seed, base,
+                             dataclasses.replace(config, chunk=_chunk_for(b, config.chunk)))
+    if not config.seed_first:
         return _solve_padded(key, pos, quat, seed, base, config)
-    first = _solve_padded(key, pos, quat, seed, base, dataclasses.replace(config, restarts=1))
+    first = solve_ik(key, target, seed, dataclasses.replace(config, restarts=1), base_pos)
     miss = np.flatnonzero(~np.asarray(first.ok))
     if miss.size == 0:
         return first
-    # The misses in chunks of the next power of two (>= 8): few shapes, little padding.
-    chunk = min(config.chunk, max(8, 1 << int(np.ceil(np.log2(miss.size)))))
     second = _solve_padded(jax.random.fold_in(key, 1), pos[miss], quat[miss], seed[miss], base,
-                           dataclasses.replace(config, chunk=chunk))
+                           dataclasses.replace(config, chunk=_chunk_for(miss.size, config.chunk)))
     merged = []
     for a, b2 in zip(first, second, strict=True):
         a = np.array(a)  # a NumPy scatter: a jnp one compiles for every number of misses
         a[miss] = np.asarray(b2)
         merged.append(jnp.asarray(a))
     return IKResult(*merged)
+
+
+def _chunk_for(b: int, cap: int) -> int:
+    """The chunk for ``b`` targets: the next power of two (>= 8), at most ``cap``, so that a
+    small batch is not padded to a large chunk and few shapes are compiled."""
+    return min(cap, max(8, 1 << int(np.ceil(np.log2(max(b, 1))))))
 
 
 def _solve_padded(key: Array, pos: np.ndarray, quat: np.ndarray, seed: np.ndarray,
@@ -259,6 +267,6 @@ def _solve_padded(key: Array, pos: np.ndarray, quat: np.ndarray, seed: np.ndarra
                      seed[s:s + config.chunk], base, config)
         for i, s in enumerate(range(0, n, config.chunk))
     ]
-    if len(parts) == 1:
-        return IKResult(*(x[:b] for x in parts[0]))
-    return IKResult(*(jnp.concatenate(x)[:b] for x in zip(*parts, strict=True)))
+    # Joined and cut in NumPy: a jnp slice compiles anew for every batch size b.
+    return IKResult(*(jnp.asarray(np.concatenate([np.asarray(p) for p in x])[:b])
+                      for x in zip(*parts, strict=True)))
