@@ -529,3 +529,37 @@ def test_gripper_pushes_thin_edge_objects_with_its_fingertips(variant):
                          p1[:, None])[:, 0, 2]
     top = problem.scene.shape(variant).bounds[1, 2] - problem.scene.shape(variant).bounds[0, 2]
     assert contact_z.max() <= top + 1e-3
+
+
+@pytest.mark.parametrize("variant", envs.variants("poke"))
+def test_held_tools_poke_through_the_tunnel_mouths(variant):
+    """C with a held tool on the cube inside the poke env's tunnel: drawing half of p1 on the
+    tool's tips and p2 only where the tool fits beside the target makes valid contacts common
+    (measured at seed 0: stick 19.9 %, spatula 6.1 %, spoon 5.3 %; with p1 uniform and no
+    free-side test 1.0 %, 0.4 %, 0.8 %), and every valid one satisfies the definition and
+    pushes along the tunnel, the only way in."""
+    problem = envs.make("poke", variant, seed=0)
+    states = State(np.repeat(problem.state.qpos[None], B, 0), np.zeros((B, problem.scene.nv)))
+    s = contact.contact_object(jax.random.PRNGKey(0), problem.scene, variant, "target", "table",
+                               states, NP)
+    v = np.asarray(s.valid)
+    assert v.mean() >= 0.04, f"{variant}: only {v.mean():.3%} valid"
+    t_pose = bodies.body_poses(problem.scene, "target", np.asarray(states.qpos))
+    n2w = check_alignment(s.params, s.valid, t_pose)
+    assert np.all(np.abs(n2w[:, 2]) <= np.sin(contact.PERP_TOL) + 1e-6)
+    assert np.mean(np.abs(n2w[:, 1]) > 0.9) >= 0.95  # the tunnel runs along y
+
+
+def test_tool_proposal_weights_the_ends_of_a_stick():
+    """A 30 x 2 x 2 cm stick: half of p1's mass lies on its two end faces (3 % of its surface),
+    and the free-side probe is 0.9 of its 2 cm thickness."""
+    stick = Shape("stick", (box((0.15, 0.01, 0.01)),), mass=0.1)
+    cloud = bodies.shape_cloud(stick)
+    probs, probe = contact._tool_proposal(
+        np.asarray(cloud.points, np.float32).tobytes(),
+        np.asarray(cloud.normals, np.float32).tobytes(), len(cloud.points))
+    ends = np.abs(np.asarray(cloud.normals)[:, 0]) > 0.99
+    assert 0.0 < ends.mean() < 0.1
+    assert probs[ends].sum() == pytest.approx(contact.TIP_SHARE + (1 - contact.TIP_SHARE)
+                                              * ends.mean(), abs=1e-6)
+    assert probe == pytest.approx(contact.PROBE_FRACTION * 0.02, abs=1e-4)

@@ -11,8 +11,13 @@ collision check). The push direction of
 move-with-contact is T n1 = -n2w.
 
 Sampling (it changes how often candidates are valid, not the definition): p2 is drawn only among
-the target points that can pass the perpendicularity test. A held tool: p1 anywhere on its
-surface, the turn about n2w uniform. The gripper: p1 on the closed fingers (mostly their last
+the target points that can pass the perpendicularity test. A held tool: p1 on its surface, half
+of the draws among its tips (the points facing along its longest principal axis: a stick pokes
+with its end, a hook pulls with the inside of its crook; uniform draws put few p1 there, yet
+18 of the 20 valid poke contacts of 1536 lay within 1 cm of the stick's end), the turn about
+n2w uniform; and p2 only where the tool fits: the segment out along n2w, PROBE_FRACTION of the
+tool's thinnest extent long, enters no obstacle (a side of the target facing a wall 1 cm away
+cannot be touched by a 2 cm stick). The gripper: p1 on the closed fingers (mostly their last
 :data:`bodies.TIP_BAND`: fingertip, outer faces, sides; the hand is too high to push anything
 that lies low), the turn chosen so that the fingers point against n_s within ``GRIPPER_TILT``
 (the hand stays above the fingertips, clear of the support), and the penetration check covers
@@ -53,24 +58,35 @@ GRIPPER_TILT = float(np.deg2rad(15.0))
 """The gripper's fingers point against the support normal give or take this much (rad)."""
 GRIPPER_CLEARANCE = 0.0005
 """The gripper keeps this far (m) out of every body but the target."""
+TIP_SHARE = 0.5
+"""A held tool's p1 is drawn this often among its tip points, otherwise uniformly."""
+TIP_COS = float(np.cos(np.deg2rad(30.0)))
+"""Tip points: their normal is within 30 degrees of the tool's longest principal axis."""
+PROBE_FRACTION = 0.9
+"""The free-side test on p2 probes this fraction of the tool's thinnest extent out."""
+PROBES = 4
+"""at this many depths, evenly up to the probe depth."""
 
 
-@functools.partial(jax.jit, static_argnames=("n", "perp_tol", "tol", "obstacle_tol"))
+@functools.partial(jax.jit, static_argnames=("n", "perp_tol", "tol", "obstacle_tol", "probe"))
 def sample_contacts(key: Array, tool: SurfaceCloud, tool_points: Array, target: SurfaceCloud,
                     target_pose: Pose, support_normal: Array, obstacles: bodies.Boxes, n: int,
                     perp_tol: float = PERP_TOL, tol: float = PENETRATION_TOL,
                     target_planes: Array | None = None,
                     orienting: Orienting | None = None,
-                    obstacle_tol: float | None = None) -> Samples:
+                    obstacle_tol: float | None = None,
+                    tool_probs: Array | None = None, probe: float = 0.0) -> Samples:
     """``n`` contacts per target pose (B,); ``support_normal`` (B, 3) unit, world.
 
     (p2, n2) are drawn among the target points whose world normal is perpendicular to the
-    support normal within ``perp_tol`` (the rest cannot be valid). ``obstacles`` (B, K) world
-    boxes; ``target_planes`` (P, F, 4): the target's convex pieces (:func:`bodies.hull_planes`),
-    checked exactly (then leave the target out of ``obstacles``); ``orienting``: how the turn
-    about n2w is drawn (uniform when None); ``obstacle_tol``: how deep the tool may go into the
-    obstacles (``tol`` when None; negative: a clearance). Returns Samples(SurfaceParams (B, n),
-    valid (B, n)).
+    support normal within ``perp_tol`` and, for ``probe`` > 0, whose point ``probe`` m out
+    along that normal is not inside an obstacle (the rest cannot be valid for a tool that thick
+    everywhere). ``obstacles`` (B, K) world boxes; ``target_planes`` (P, F, 4): the target's
+    convex pieces (:func:`bodies.hull_planes`), checked exactly (then leave the target out of
+    ``obstacles``); ``orienting``: how the turn about n2w is drawn (uniform when None);
+    ``obstacle_tol``: how deep the tool may go into the obstacles (``tol`` when None; negative:
+    a clearance); ``tool_probs`` (M,): how p1 is drawn from the tool's points (uniform when
+    None). Returns Samples(SurfaceParams (B, n), valid (B, n)).
     """
     lim = float(np.sin(perp_tol))
     obs_tol = tol if obstacle_tol is None else obstacle_tol
@@ -79,7 +95,14 @@ def sample_contacts(key: Array, tool: SurfaceCloud, tool_points: Array, target: 
     def one(args) -> tuple[SurfaceParams, Array]:
         """One state's n candidates (mapped over states sequentially to bound memory)."""
         k, tp, ns, obs, down = args
-        params = align_candidates(k, tool, target, tp, n, ns, -lim, lim, orienting, down)
+        usable = None
+        if probe > 0:  # the segment out along the normal, at a few depths (walls are thin)
+            depths = probe * jnp.linspace(0.25, 1.0, PROBES)
+            out = (tp.apply(target.points)[:, None]
+                   + depths[:, None] * tp.rotate(target.normals)[:, None])  # (M', PROBES, 3)
+            usable = jnp.max(bodies.depth_in_boxes(out[..., None, :], obs), (-1, -2)) <= tol
+        params = align_candidates(k, tool, target, tp, n, ns, -lim, lim, orienting, down,
+                                  tool_probs, usable)
         clear = checks.points_clear(params.world, tool_points, obs, obs_tol)
         if target_planes is not None:
             clear &= checks.hull_depth(params.world, tool_points, tp, target_planes) <= tol
@@ -163,11 +186,38 @@ def contact_object(key: Array, scene: Scene, tool: str, target: str, support: st
     target_pose = bodies.body_poses(scene, target, qpos)
     ns = jnp.asarray(support_normals(scene, target, support, qpos), jnp.float32)
     cloud, points, orienting = tool_geometry(scene, tool, ns, gripper_tilt)
+    probs, probe = (None, 0.0) if tool == GRIPPER else tool_proposal(scene, tool)
     return sample_contacts(
         key, cloud, points, bodies.body_cloud(scene, target), target_pose, ns,
         bodies.obstacle_boxes(scene, qpos, exclude=(tool, target)), n, float(perp_tol),
         float(tol), bodies.hull_planes(scene.shape(target)), orienting,
-        obstacle_tolerance(tool, tol))
+        obstacle_tolerance(tool, tol), probs, probe)
+
+
+@functools.lru_cache(maxsize=64)
+def _tool_proposal(points: bytes, normals: bytes, n: int) -> tuple[np.ndarray, float]:
+    pts = np.frombuffer(points, np.float32).reshape(n, 3).astype(np.float64)
+    nrm = np.frombuffer(normals, np.float32).reshape(n, 3).astype(np.float64)
+    centred = pts - pts.mean(0)
+    long_axis = np.linalg.svd(centred, full_matrices=False)[2][0]
+    tip = np.abs(nrm @ long_axis) >= TIP_COS
+    probs = np.full(n, (1.0 - TIP_SHARE) / n)
+    if tip.any():
+        probs[tip] += TIP_SHARE / tip.sum()
+    # the box-frame extents: principal axes of a square section are arbitrary (its diagonal)
+    thinnest = float(np.min(pts.max(0) - pts.min(0)))
+    return probs / probs.sum(), PROBE_FRACTION * thinnest
+
+
+def tool_proposal(scene: Scene, tool: str) -> tuple[Array, float]:
+    """How C draws for a held ``tool``: p1's probabilities over the tool's cloud points
+    (:data:`TIP_SHARE` of the mass on the points facing along its longest principal axis) and
+    the probe depth (m) of the free-side test on p2 (:data:`PROBE_FRACTION` of its thinnest
+    extent in its own frame)."""
+    cloud = bodies.body_cloud(scene, tool)
+    f = lambda x: np.ascontiguousarray(np.asarray(x, np.float32)).tobytes()  # noqa: E731
+    probs, probe = _tool_proposal(f(cloud.points), f(cloud.normals), len(cloud.points))
+    return jnp.asarray(probs, jnp.float32), probe
 
 
 def obstacle_tolerance(tool: str, tol: float = PENETRATION_TOL) -> float:

@@ -69,14 +69,18 @@ def place_transform(p1, n1, p2, n2, angle) -> Pose:
 
 
 def draw_filtered(key: Array, cloud: SurfaceCloud, world_normals: Array, axis: Array,
-                  lo: float, hi: float, n: int) -> tuple[Array, Array, Array]:
+                  lo: float, hi: float, n: int, usable: Array | None = None
+                  ) -> tuple[Array, Array, Array]:
     """``n`` draws (p, normal, world normal; each (n, 3)) from ``cloud``, uniform among the
     points whose world normal (``world_normals`` (M, 3)) has ``lo <= n . axis <= hi`` (``axis``
-    (3,)); uniform over the whole cloud when no point qualifies (then all fail the caller's
-    test). Drawing only from the points that can pass changes how many candidates are valid,
-    not which ones: the valid candidates have the same distribution as by rejection."""
+    (3,)) and, if given, ``usable`` (M,) bool; uniform over the whole cloud when no point
+    qualifies (then all fail the caller's test). Drawing only from the points that can pass
+    changes how many candidates are valid, not which ones: the valid candidates have the same
+    distribution as by rejection."""
     dots = world_normals @ axis
     ok = (dots >= lo) & (dots <= hi)
+    if usable is not None:
+        ok &= usable
     count = jnp.sum(ok)
     cum = jnp.cumsum(ok)
     u = jax.random.randint(key, (n,), 0, jnp.maximum(count, 1))
@@ -112,17 +116,21 @@ class Orienting:
 
 def align_candidates(key: Array, moved: SurfaceCloud, other: SurfaceCloud, other_pose: Pose,
                      n: int, normal_axis: Array, lo: float, hi: float,
-                     orienting: Orienting | None = None, down: Array | None = None
+                     orienting: Orienting | None = None, down: Array | None = None,
+                     moved_probs: Array | None = None, other_usable: Array | None = None
                      ) -> SurfaceParams:
-    """One state's ``n`` candidates (shared by P and C): (p1, n1) on ``moved``, (p2, n2) on
-    ``other`` (posed by ``other_pose`` (), drawn among the points with ``lo <= n2w .
-    normal_axis <= hi``), aligned so that T p1 = T_o p2 and T n1 = -n2w, turned about n2w as
-    ``orienting`` says (``down`` (3,): this state's row of ``orienting.down``)."""
+    """One state's ``n`` candidates (shared by P and C): (p1, n1) on ``moved`` (uniform, or
+    by ``moved_probs`` (M,)), (p2, n2) on ``other`` (posed by ``other_pose`` (), drawn among
+    the points with ``lo <= n2w . normal_axis <= hi`` and ``other_usable`` (M',) if given),
+    aligned so that T p1 = T_o p2 and T n1 = -n2w, turned about n2w as ``orienting`` says
+    (``down`` (3,): this state's row of ``orienting.down``)."""
     k1, k2, k3 = jax.random.split(key, 3)
-    idx = jax.random.randint(k1, (n,), 0, moved.points.shape[0])
+    m = moved.points.shape[0]
+    idx = (jax.random.randint(k1, (n,), 0, m) if moved_probs is None
+           else jax.random.choice(k1, m, (n,), p=moved_probs))
     p1, n1 = moved.points[idx], moved.normals[idx]
     p2, n2, n2w = draw_filtered(k2, other, other_pose.rotate(other.normals), normal_axis, lo,
-                                hi, n)
+                                hi, n, other_usable)
     p2w = other_pose.apply(p2)
     angle = jax.random.uniform(k3, (n,), maxval=2 * jnp.pi)
     if orienting is not None:
