@@ -27,6 +27,7 @@ import numpy as np
 
 from mjx_tamp.actions import Motion, Proposer, slot_of
 from mjx_tamp.errors import ConfigError, PlanningError, UnknownNameError
+from mjx_tamp.playback import stands_without_the_arm
 from mjx_tamp.robot.control import Program
 from mjx_tamp.samplers.base import Mixture, SampleCounter, Sampler
 from mjx_tamp.sim.scene import Scene
@@ -205,7 +206,11 @@ def _distinct(gen, init: frozenset[Atom], macros: Mapping[str, Macro],
 
 
 def _effects_hold(op: GroundOp, before: frozenset[Atom], after: frozenset[Atom],
-                  q_before: np.ndarray, q_after: np.ndarray, scene: Scene) -> bool:
+                  q_before: np.ndarray, end: State, scene: Scene) -> bool:
+    """Whether a rolled-out sample shows ``op``'s effects: its add effects hold, nothing leans
+    on the empty hand, what the hand holds is what ``op`` says, a pushed target moved, and a
+    hand-empty end stands by itself once the arm is gone (the last test simulates, so last)."""
+    q_after = end.qpos
     now = symbolic_state(after)
     if not op.add - planning_atoms(op.add) <= now or leaning_on_hand(after, scene.object_names):
         return False
@@ -217,8 +222,9 @@ def _effects_hold(op: GroundOp, before: frozenset[Atom], after: frozenset[Atom],
         target = op.binding["?target"]
         p0, _ = scene.object_pose(q_before, target)
         p1, _ = scene.object_pose(q_after, target)
-        return bool(np.linalg.norm(p1 - p0) >= MOVED)
-    return True
+        if np.linalg.norm(p1 - p0) < MOVED:
+            return False
+    return stands_without_the_arm(scene, end, after)
 
 
 class Planner:
@@ -425,8 +431,9 @@ class Planner:
                 good = np.zeros(m, bool)
                 for i in range(m):
                     p = int(parents[i])
+                    end_i = State(end_q[i], np.asarray(res.state.qvel)[i])
                     good[i] = bool(res.ok[i]) and _effects_hold(op, atoms[p], res.atoms[i],
-                                                                states.qpos[p], end_q[i], scene)
+                                                                states.qpos[p], end_i, scene)
                     good[i] &= not last or goal <= res.atoms[i]
                 if self._recorder is not None:
                     self._recorder(k, op, slot, states.qpos[parents], prop.values, good, ids)

@@ -10,10 +10,7 @@ import envs
 from envs.macros import reference_macro
 from mjx_tamp.errors import ConfigError, PlanningError
 from mjx_tamp.planner import Failure, Planner, PlannerConfig
-from mjx_tamp.playback import replay_plan
-from mjx_tamp.robot import panda
-from mjx_tamp.sim import operators as ops
-from mjx_tamp.sim.replay import execute
+from mjx_tamp.playback import replay_plan, stands_without_the_arm, without_the_arm
 from mjx_tamp.sim.state import State
 from mjx_tamp.symbolic import abstract, hand_empty, on
 
@@ -32,23 +29,12 @@ def test_each_environment_is_solved_with_its_macro_and_replays(name):
     replay = replay_plan(problem.scene, problem.state, result.steps)
     assert replay.reaches(problem.goal), sorted(map(str, replay.atoms))
     if hand_empty() in problem.goal:  # the goal outlasts the arm: take it away, let it settle
-        atoms = without_the_arm(problem.scene, replay.end_state)
+        atoms = abstract(problem.scene, without_the_arm(problem.scene, replay.end_state))[0]
         assert problem.goal <= atoms, sorted(map(str, atoms))
     # the accounting adds up
     acc = result.accounting[-1]
     assert sum(o.rolled_out for o in acc) <= result.rolled_out
     assert all(o.drawn >= o.sampler_rejected + o.ik_rejected for o in acc)
-
-
-def without_the_arm(scene, state: State):
-    """The atoms after the arm is moved home at once (whatever it propped up is let go) and the
-    scene has settled again (up to 2 s)."""
-    qpos = np.array(state.qpos)
-    qpos[scene.arm_qpos_adr] = panda.HOME
-    qvel = np.zeros_like(np.asarray(state.qvel))
-    call = ops.move(scene, State(qpos[None], qvel[None]), panda.HOME[None, None])
-    end, _ = execute(scene, State(qpos, qvel), call.program[0], settle_max_s=2.0)
-    return abstract(scene, end)[0]
 
 
 def test_a_goal_no_skeleton_reaches_fails_at_once():
@@ -91,3 +77,23 @@ def test_bad_input_is_refused():
     with pytest.raises(PlanningError, match="qpos"):
         planner.solve(type(problem.state)(problem.state.qpos[:5], problem.state.qvel),
                       problem.goal)
+
+
+def test_a_state_the_arm_holds_up_does_not_stand_without_it():
+    """The slope teacher's end state (stick across the slope, cube against it, hand empty)
+    stands by itself; with the stick moved off to the table the same cube slides down once the
+    arm is gone, so its on(cube, slope) does not count, even though nothing touches the hand."""
+    from envs.teachers import demonstrate
+
+    _, run = demonstrate("slope_blocker")
+    scene, end = run.problem.scene, run.state
+    atoms = abstract(scene, end)[0]
+    assert hand_empty() in atoms and on("cube", "slope") in atoms
+    assert stands_without_the_arm(scene, end, atoms)
+    qpos = np.array(end.qpos)
+    adr = scene.object_qpos_adr[scene.object_index("wooden_stick")]
+    qpos[adr:adr + 3] = (0.3, -0.4, 0.05)  # on the table, far from the slope
+    qpos[adr + 3:adr + 7] = (1.0, 0.0, 0.0, 0.0)
+    alone = State(qpos, np.zeros_like(np.asarray(end.qvel)))
+    assert on("cube", "slope") in abstract(scene, alone)[0]  # at this instant it still rests
+    assert not stands_without_the_arm(scene, alone, abstract(scene, alone)[0])

@@ -184,7 +184,10 @@ def test_real_problems_yield_the_known_skeletons(name, initial_atoms):
 
 
 def test_an_object_touching_the_empty_hand_is_leaning_on_it():
+    import numpy as np
+
     from mjx_tamp.planner import _effects_hold
+    from mjx_tamp.sim.state import State
     from mjx_tamp.symbolic import in_contact, leaning_on_hand
 
     objects = ("cube", "wooden_stick")
@@ -206,6 +209,9 @@ def test_an_object_touching_the_empty_hand_is_leaning_on_it():
     after = propped - {in_contact("gripper", "wooden_stick")} | {reachable("cube"),
                                                                  on("wooden_stick", "slope")}
     q = problem.state.qpos
-    assert not _effects_hold(place, before, after, q, q, problem.scene)
-    assert _effects_hold(place, before, after - {in_contact("cube", "gripper")}, q, q,
-                         problem.scene)
+    end = State(q, np.zeros(problem.scene.nv))
+    assert not _effects_hold(place, before, after, q, end, problem.scene)
+    # Without the contact nothing leans on the hand; then the claimed rest must survive the
+    # arm's leaving, and in this state (the cube on the table) on(cube, slope) does not.
+    assert not _effects_hold(place, before, after - {in_contact("cube", "gripper")}, q, end,
+                             problem.scene)
