@@ -109,7 +109,7 @@ def plot(rows: list[dict], path: Path) -> None:
 
     labels = [f"{r['env']}\n{r['obj']}\n{r['mode']}" for r in rows]
     names = sorted({k for r in rows for k in r["drawn_median"]})
-    fig, ax = plt.subplots(figsize=(max(6, 1.1 * len(rows)), 4))
+    fig, ax = plt.subplots(figsize=(max(7, 1.5 * len(rows)), 4))
     bottom = np.zeros(len(rows))
     for n in names:
         v = np.array([r["drawn_median"].get(n, 0) for r in rows], float)
@@ -135,6 +135,8 @@ def main(argv=None) -> int:
                    help="seconds per solve (default 300 with --quick, else 1200)")
     p.add_argument("--first-object", action="store_true",
                    help="only each environment's default object (as --quick does)")
+    p.add_argument("--other-objects", action="store_true",
+                   help="only the objects other than each environment's default")
     p.add_argument("--out", type=Path, default=RESULTS / "planning.json")
     p.add_argument("--append", action="store_true",
                    help="merge into --out: the new seeds join the same rows' earlier ones")
@@ -158,7 +160,11 @@ def main(argv=None) -> int:
     if earlier_header is not None:
         header["appended_to"] = earlier_header
     for env in args.envs:
-        objs = envs.variants(env)[:1] if args.quick or args.first_object else envs.variants(env)
+        objs = envs.variants(env)
+        if args.quick or args.first_object:
+            objs = objs[:1]
+        elif args.other_objects:
+            objs = objs[1:]
         for obj in objs:
             for mode in args.modes:
                 runs, seq = [], []
