@@ -122,6 +122,21 @@ def plot(rows: list[dict], path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
+def combine(paths: list[Path], out: Path) -> int:
+    """One result file from several runs' files (a row per env, object and mode; a later file's
+    row replaces an earlier one's)."""
+    rows, sources = {}, []
+    for path in paths:
+        data = json.loads(path.read_text())
+        sources.append({"file": path.name, "header": data[0]["header"]})
+        rows.update({(r["env"], r["obj"], r["mode"]): r for r in data[1:]})
+    header = {"date": time.strftime("%Y-%m-%d"), "combined_from": sources}
+    out.write_text(json.dumps([{"header": header}, *rows.values()], indent=1))
+    plot(list(rows.values()), out.with_name(out.stem + "_samplers.png"))
+    print(f"wrote {out} ({len(rows)} rows from {len(paths)} files)")
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--quick", action="store_true")
@@ -140,7 +155,12 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=RESULTS / "planning.json")
     p.add_argument("--append", action="store_true",
                    help="merge into --out: the new seeds join the same rows' earlier ones")
+    p.add_argument("--combine", type=Path, nargs="+", default=None,
+                   help="run nothing: write the rows of these result files into --out (and "
+                        "its plot), each file's header kept")
     args = p.parse_args(argv)
+    if args.combine:
+        return combine(args.combine, args.out)
     enable_compilation_cache()
     n_seeds = args.seeds or (2 if args.quick else 20)
     cfg = PlannerConfig(particles=32, candidates=8, rounds=6, budget=args.budget,
