@@ -69,7 +69,8 @@ class Failure(enum.Enum):
 @dataclasses.dataclass(frozen=True)
 class PlannerConfig:
     """``particles`` N; ``candidates`` drawn per particle per round; ``rounds`` per operator
-    before the skeleton is abandoned; ``budget`` rolled-out samples for the whole solve."""
+    before the skeleton is abandoned; ``budget`` rolled-out samples for the whole solve;
+    ``max_skeletons`` skeletons in the first round, and as many more in each later one."""
 
     particles: int = 64
     candidates: int = 8
@@ -307,19 +308,21 @@ class Planner:
         rolled = 0
         failure = Failure.NO_SKELETON
         # The first max_skeletons skeletons, shortest first, each searched in turn; when all
-        # have failed the round starts again with fresh samples until the budget is spent.
+        # have failed the round starts again with fresh samples and max_skeletons more
+        # skeletons after them, until the budget is spent (a fixed pool kept a learned
+        # composition that ranked 13th out of reach for 262 tries).
         s0 = symbolic_state(atoms0)
         gen = _distinct(skeletons(s0, goal, ops, cfg.max_skeleton_length), s0, macro_map,
                         self.basis)
         found: list = []
-        j = 0
+        pool, j = cfg.max_skeletons, 0
         while True:
             if j < len(found):
                 skel = found[j]
-            elif len(found) < cfg.max_skeletons and (skel := next(gen, None)) is not None:
+            elif len(found) < pool and (skel := next(gen, None)) is not None:
                 found.append(skel)
             elif found:
-                j = 0
+                pool, j = len(found) + cfg.max_skeletons, 0
                 continue
             else:
                 break
