@@ -170,7 +170,7 @@ class Proposer:
         if len(flat) == 0:
             return Proposal(None, flat, {}, stats)
         # Padded to a power of two (>= 8): few shapes to compile, few duplicates to solve IK for.
-        width = min(width, max(8, 1 << int(np.ceil(np.log2(len(flat))))))
+        width = ik.padded_size(len(flat), width)
         real = np.arange(width) < len(flat)
         flat = np.resize(flat, width)
         parent = flat // n_cand

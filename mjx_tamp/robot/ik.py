@@ -229,17 +229,18 @@ def solve_ik(key: Array, target: Pose, q_seed: Array | np.ndarray | None = None,
     lo, hi = panda.JOINT_LIMITS.T
     seed = np.clip(np.broadcast_to(seed, (b, panda.N_ARM)), lo, hi).astype(np.float32)
     base = np.asarray(base_pos, np.float32)
-    if config.restarts == 1:  # nothing random: the chunk (the padding) cannot change a result
-        return _solve_padded(key, pos, quat, seed, base,
-                             dataclasses.replace(config, chunk=_chunk_for(b, config.chunk)))
+    # with the seed alone nothing is random, so the chunk (the padding) cannot change a result
+    seed_only = dataclasses.replace(config, restarts=1, chunk=padded_size(b, config.chunk))
+    if config.restarts == 1:
+        return _solve_padded(key, pos, quat, seed, base, seed_only)
     if not config.seed_first:
         return _solve_padded(key, pos, quat, seed, base, config)
-    first = solve_ik(key, target, seed, dataclasses.replace(config, restarts=1), base_pos)
+    first = _solve_padded(key, pos, quat, seed, base, seed_only)
     miss = np.flatnonzero(~np.asarray(first.ok))
     if miss.size == 0:
         return first
     second = _solve_padded(jax.random.fold_in(key, 1), pos[miss], quat[miss], seed[miss], base,
-                           dataclasses.replace(config, chunk=_chunk_for(miss.size, config.chunk)))
+                           dataclasses.replace(config, chunk=padded_size(miss.size, config.chunk)))
     merged = []
     for a, b2 in zip(first, second, strict=True):
         a = np.array(a)  # a NumPy scatter: a jnp one compiles for every number of misses
@@ -248,9 +249,9 @@ def solve_ik(key: Array, target: Pose, q_seed: Array | np.ndarray | None = None,
     return IKResult(*merged)
 
 
-def _chunk_for(b: int, cap: int) -> int:
-    """The chunk for ``b`` targets: the next power of two (>= 8), at most ``cap``, so that a
-    small batch is not padded to a large chunk and few shapes are compiled."""
+def padded_size(b: int, cap: int) -> int:
+    """The size to pad ``b`` items to: the next power of two (>= 8), at most ``cap``, so that a
+    small batch is not padded to a large one and few shapes are compiled."""
     return min(cap, max(8, 1 << int(np.ceil(np.log2(max(b, 1))))))
 
 
