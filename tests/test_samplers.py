@@ -555,9 +555,7 @@ def test_tool_proposal_weights_the_ends_of_a_stick():
     and the free-side probe is 0.9 of its 2 cm thickness."""
     stick = Shape("stick", (box((0.15, 0.01, 0.01)),), mass=0.1)
     cloud = bodies.shape_cloud(stick)
-    probs, probe = contact._tool_proposal(
-        np.asarray(cloud.points, np.float32).tobytes(),
-        np.asarray(cloud.normals, np.float32).tobytes(), len(cloud.points))
+    probs, probe = contact.tip_proposal(cloud)
     ends = np.abs(np.asarray(cloud.normals)[:, 0]) > 0.99
     assert 0.0 < ends.mean() < 0.1
     assert probs[ends].sum() == pytest.approx(contact.TIP_SHARE + (1 - contact.TIP_SHARE)

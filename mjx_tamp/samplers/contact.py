@@ -194,10 +194,13 @@ def contact_object(key: Array, scene: Scene, tool: str, target: str, support: st
         obstacle_tolerance(tool, tol), probs, probe)
 
 
-@functools.lru_cache(maxsize=64)
-def _tool_proposal(points: bytes, normals: bytes, n: int) -> tuple[np.ndarray, float]:
-    pts = np.frombuffer(points, np.float32).reshape(n, 3).astype(np.float64)
-    nrm = np.frombuffer(normals, np.float32).reshape(n, 3).astype(np.float64)
+def tip_proposal(cloud: SurfaceCloud) -> tuple[np.ndarray, float]:
+    """For a tool's ``cloud``: p1's probabilities over its points (:data:`TIP_SHARE` of the
+    mass on the points facing along its longest principal axis) and the probe depth (m) of the
+    free-side test on p2 (:data:`PROBE_FRACTION` of its thinnest extent in its own frame)."""
+    pts = np.asarray(cloud.points, np.float64)
+    nrm = np.asarray(cloud.normals, np.float64)
+    n = len(pts)
     centred = pts - pts.mean(0)
     long_axis = np.linalg.svd(centred, full_matrices=False)[2][0]
     tip = np.abs(nrm @ long_axis) >= TIP_COS
@@ -209,14 +212,10 @@ def _tool_proposal(points: bytes, normals: bytes, n: int) -> tuple[np.ndarray, f
     return probs / probs.sum(), PROBE_FRACTION * thinnest
 
 
+@functools.lru_cache(maxsize=64)
 def tool_proposal(scene: Scene, tool: str) -> tuple[Array, float]:
-    """How C draws for a held ``tool``: p1's probabilities over the tool's cloud points
-    (:data:`TIP_SHARE` of the mass on the points facing along its longest principal axis) and
-    the probe depth (m) of the free-side test on p2 (:data:`PROBE_FRACTION` of its thinnest
-    extent in its own frame)."""
-    cloud = bodies.body_cloud(scene, tool)
-    f = lambda x: np.ascontiguousarray(np.asarray(x, np.float32)).tobytes()  # noqa: E731
-    probs, probe = _tool_proposal(f(cloud.points), f(cloud.normals), len(cloud.points))
+    """:func:`tip_proposal` of the held ``tool``'s cloud (computed once per scene)."""
+    probs, probe = tip_proposal(bodies.body_cloud(scene, tool))
     return jnp.asarray(probs, jnp.float32), probe
 
 
