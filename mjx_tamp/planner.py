@@ -428,21 +428,21 @@ class Planner:
                 st.rolled_out += m
                 rolled += m
                 parents = batch[prop.parent]
-                end_q = np.asarray(res.state.qpos)
+                end_q, end_v = np.asarray(res.state.qpos), np.asarray(res.state.qvel)
                 ids = self._next_id + np.arange(m)
                 self._next_id += m
                 good = np.zeros(m, bool)
                 for i in range(m):
                     p = int(parents[i])
-                    end_i = State(end_q[i], np.asarray(res.state.qvel)[i])
-                    good[i] = bool(res.ok[i]) and _effects_hold(op, atoms[p], res.atoms[i],
-                                                                states.qpos[p], end_i, scene)
+                    good[i] = bool(res.ok[i]) and _effects_hold(
+                        op, atoms[p], res.atoms[i], states.qpos[p], State(end_q[i], end_v[i]),
+                        scene)
                     good[i] &= not last or goal <= res.atoms[i]
                 if self._recorder is not None:
                     self._recorder(k, op, slot, states.qpos[parents], prop.values, good, ids)
                 for i in np.flatnonzero(good):
                     p = int(parents[i])
-                    surv_states.append((end_q[i], np.asarray(res.state.qvel)[i]))
+                    surv_states.append((end_q[i], end_v[i]))
                     surv_atoms.append(res.atoms[i] | planning_atoms(
                         op.apply(symbolic_state(atoms[p]))))
                     values = {kk: np.asarray(v[i]).round(6).tolist()
