@@ -122,16 +122,25 @@ def plot(rows: list[dict], path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
+def read_results(path: Path) -> tuple[dict, dict[tuple[str, str, str], dict]]:
+    """A result file's header and its rows by (env, obj, mode), in file order."""
+    data = json.loads(path.read_text())
+    return data[0]["header"], {(r["env"], r["obj"], r["mode"]): r for r in data[1:]}
+
+
+def write_results(path: Path, header: dict, rows: dict) -> None:
+    path.write_text(json.dumps([{"header": header}, *rows.values()], indent=1))
+
+
 def combine(paths: list[Path], out: Path) -> int:
     """One result file from several runs' files (a row per env, object and mode; a later file's
     row replaces an earlier one's)."""
     rows, sources = {}, []
     for path in paths:
-        data = json.loads(path.read_text())
-        sources.append({"file": path.name, "header": data[0]["header"]})
-        rows.update({(r["env"], r["obj"], r["mode"]): r for r in data[1:]})
-    header = {"date": time.strftime("%Y-%m-%d"), "combined_from": sources}
-    out.write_text(json.dumps([{"header": header}, *rows.values()], indent=1))
+        header, file_rows = read_results(path)
+        sources.append({"file": path.name, "header": header})
+        rows.update(file_rows)
+    write_results(out, {"date": time.strftime("%Y-%m-%d"), "combined_from": sources}, rows)
     plot(list(rows.values()), out.with_name(out.stem + "_samplers.png"))
     print(f"wrote {out} ({len(rows)} rows from {len(paths)} files)")
     return 0
@@ -169,9 +178,7 @@ def main(argv=None) -> int:
     rows: dict[tuple[str, str, str], dict] = {}  # (env, obj, mode) -> row, in file order
     earlier_header = None
     if args.append and args.out.exists():
-        old = json.loads(args.out.read_text())
-        earlier_header = old[0]["header"]
-        rows = {(r["env"], r["obj"], r["mode"]): r for r in old[1:]}
+        earlier_header, rows = read_results(args.out)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     header = {"machine": platform.platform(), "processor": platform.processor(),
               "date": time.strftime("%Y-%m-%d"), "quick": args.quick,
@@ -200,7 +207,7 @@ def main(argv=None) -> int:
                 row = rows[key] = make_row(env, obj, mode, runs, seq)
                 print(json.dumps({k: v for k, v in row.items() if "runs" not in k}), flush=True)
                 # written after every row, so an interrupted run keeps what it measured
-                args.out.write_text(json.dumps([{"header": header}, *rows.values()], indent=1))
+                write_results(args.out, header, rows)
     rows = list(rows.values())
     plot(rows, args.out.with_name(args.out.stem + "_samplers.png"))
     print(f"\n{'env':<15}{'obj':<13}{'mode':<7}{'success':>8}{'med samples':>12}"
