@@ -82,10 +82,11 @@ def hammer() -> Shape:
 
 
 def spoon() -> Shape:
-    """A 25 cm serving spoon: a flat handle and an oval bowl."""
+    """A 25 cm serving spoon: a 1.4 cm thick handle and an oval bowl, flush below. (With an
+    8 mm handle the only grasps left were on the bowl, where the spoon pivots in the fingers.)"""
     return Shape("spoon", (
-        box((0.085, 0.008, 0.004)),
-        convex(prism_vertices(0.022, 0.008, 12, scale_xy=(1.5, 1.0)), pos=(0.115, 0.0, 0.004)),
+        box((0.085, 0.008, 0.007)),
+        convex(prism_vertices(0.022, 0.008, 12, scale_xy=(1.5, 1.0)), pos=(0.115, 0.0, 0.001)),
     ), mass=0.12, friction=0.5, rgba=STEEL)
 
 
@@ -115,9 +116,11 @@ def wooden_stick() -> Shape:
 
 
 def spatula() -> Shape:
+    """A kitchen spatula lying flat: a 20 cm handle 1.8 cm thick (a thinner one leaves the
+    fingertips no room above the table) and an 8 cm x 6 cm blade, 4 mm thin, flush below."""
     return Shape("spatula", (
-        box((0.1, 0.008, 0.005)),
-        box((0.04, 0.03, 0.002), pos=(0.135, 0.0, -0.003)),
+        box((0.1, 0.008, 0.009)),
+        box((0.04, 0.03, 0.002), pos=(0.135, 0.0, -0.007)),
     ), mass=0.1, friction=0.5, rgba=(0.25, 0.25, 0.25, 1.0))
 
 
