@@ -70,7 +70,8 @@ class Failure(enum.Enum):
 class PlannerConfig:
     """``particles`` N; ``candidates`` drawn per particle per round; ``rounds`` per operator
     before the skeleton is abandoned; ``budget`` rolled-out samples for the whole solve;
-    ``max_skeletons`` skeletons in the first round, and as many more in each later one."""
+    ``max_skeletons`` skeletons in the first round, and as many more in each later one unless
+    ``grow_skeletons`` is off (then the first ones are retried until the budget is spent)."""
 
     particles: int = 64
     candidates: int = 8
@@ -79,6 +80,7 @@ class PlannerConfig:
     time_limit_s: float = 1200.0
     max_skeleton_length: int = 4
     max_skeletons: int = 8
+    grow_skeletons: bool = True
     macro_parts: bool = True  # offer the macros' prefixes and suffixes as operators too
     generic_share: float = 0.25  # beside a learned sampler's candidates, this many generic ones
     backend: str = "auto"
@@ -322,7 +324,7 @@ class Planner:
             elif len(found) < pool and (skel := next(gen, None)) is not None:
                 found.append(skel)
             elif found:
-                pool, j = len(found) + cfg.max_skeletons, 0
+                pool, j = len(found) + (cfg.max_skeletons if cfg.grow_skeletons else 0), 0
                 continue
             else:
                 break

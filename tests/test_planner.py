@@ -69,6 +69,19 @@ def test_a_spent_budget_ends_with_the_operator_named():
     assert "operator" in result.message
 
 
+def test_a_fixed_pool_retries_its_skeletons_and_a_growing_one_adds_more():
+    problem = envs.make("lever", None, 0)  # basis operators: more than one short skeleton
+    cfg = dataclasses.replace(CONFIG, particles=8, max_skeleton_length=3, rounds=1, budget=60,
+                              max_skeletons=1)
+    tried = {}
+    for grow in (False, True):
+        result = Planner(problem.scene, dataclasses.replace(cfg, grow_skeletons=grow)).solve(
+            problem.state, problem.goal)
+        tried[grow] = [" -> ".join(s) for s in result.skeletons_tried]
+    assert len(tried[False]) >= 3 and len(set(tried[False])) == 1, tried[False]
+    assert len(set(tried[True])) >= 2, tried[True]
+
+
 def test_bad_input_is_refused():
     with pytest.raises(ConfigError, match="particles"):
         PlannerConfig(particles=0)
