@@ -31,7 +31,9 @@ class SelfPlayConfig:
     objects: tuple[str, ...] = ()  # training variants; default: all of the environment's
     planner: PlannerConfig = PlannerConfig(particles=32, candidates=8, rounds=4, budget=3000,
                                            backend="mujoco", collect_all=True)
-    max_attempts: int = 8
+    max_attempts: int = 12
+    solutions: int = 4
+    """Attempts go on after a success until this many reached the goal (each adds winners)."""
 
     def __post_init__(self):
         if not self.seeds:
@@ -82,17 +84,20 @@ def collect(mechanism: str, macro: Macro, demo_roles: dict[str, str], out: str |
         cfg = dataclasses.replace(config.planner, seed=seed)
         planner = Planner(problem.scene, cfg, recorder=record)
         op = bind_macro(macro, demo_roles, problem.roles)
-        result, rolled, idle = None, 0, 0
+        rolled, idle, solved = 0, 0, 0
+        winners: set[int] = set()
         # Like the planner's round-robin: a skeleton that dies at a step is retried with fresh
-        # samples until it reaches the goal or the budget is spent.
+        # samples; here also after a success, since every solution adds winners to learn from.
         for attempt in range(config.max_attempts):
             result = planner.solve_skeleton(problem.state, problem.goal, [op], [macro],
                                             attempt=attempt, budget=cfg.budget - rolled)
             rolled += result.rolled_out
             idle = idle + 1 if result.rolled_out == 0 else 0
-            if result.success or rolled >= cfg.budget or idle >= 3:
+            if result.success:
+                solved += 1
+                winners.update(result.success_ids)
+            if solved >= config.solutions or rolled >= cfg.budget or idle >= 3:
                 break
-        winners = set(result.success_ids)
         arrays = {}
         for k, r in rows.items():
             ids = np.concatenate(r["id"])
@@ -100,13 +105,13 @@ def collect(mechanism: str, macro: Macro, demo_roles: dict[str, str], out: str |
             arrays[f"par{k}"] = np.concatenate(r["par"]).astype(np.float32)
             arrays[f"ok{k}"] = np.concatenate(r["ok"])
             arrays[f"win{k}"] = np.isin(ids, list(winners))
-        head = {"mechanism": mechanism, "obj": obj, "seed": seed, "solved": result.success,
-                "rolled_out": rolled, "attempts": attempt + 1,
+        head = {"mechanism": mechanism, "obj": obj, "seed": seed, "solved": solved > 0,
+                "solutions": solved, "rolled_out": rolled, "attempts": attempt + 1,
                 "slots": {str(k): r["slot"] for k, r in rows.items()}}
         np.savez_compressed(path, header=np.array(json.dumps(head)), **arrays)
         if progress:
-            progress(f"{obj} seed {seed}: solved={result.success}, {rolled} rolled out in "
-                     f"{attempt + 1} attempts")
+            progress(f"{obj} seed {seed}: {solved} solutions, {len(winners)} winners, "
+                     f"{rolled} rolled out in {attempt + 1} attempts")
     return files
 
 

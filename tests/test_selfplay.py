@@ -1,0 +1,42 @@
+"""Self-play: instance files with each rolled-out sample's outcome, more than one solution per
+instance, and resumable collection."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+
+from learn import selfplay
+from learn.train import DEMOS, demo_problem
+from learn.induction import induce
+from mjx_tamp.sim.recording import Recording
+
+MECHANISM = "center_of_mass"  # two steps, solved within a few dozen samples
+
+
+def test_self_play_goes_on_after_a_success_and_resumes(tmp_path):
+    rec = Recording.load(DEMOS / f"{MECHANISM}.npz")
+    demo = demo_problem(rec)
+    macro = induce(MECHANISM, demo.scene, rec)
+    base = selfplay.SelfPlayConfig()
+    cfg = dataclasses.replace(base, seeds=(100,), objects=("plate",), solutions=2,
+                              planner=dataclasses.replace(base.planner, particles=8,
+                                                          budget=400))
+    (path,) = selfplay.collect(MECHANISM, macro, demo.roles, tmp_path, cfg)
+    with np.load(path) as z:
+        head = json.loads(str(z["header"]))
+        arrays = {k: z[k] for k in z.files if k != "header"}
+    assert head["solutions"] == 2 and head["solved"], head
+    for k in head["slots"]:
+        ok, win = arrays[f"ok{k}"], arrays[f"win{k}"]
+        assert len(ok) == len(arrays[f"ctx{k}"]) == len(arrays[f"par{k}"])
+        assert not (win & ~ok).any(), "a winner whose own step failed"
+        # each solution is a fresh attempt with its own samples at every step
+        assert win.sum() >= 2, f"step {k}: {win.sum()} winners from two solutions"
+    data = selfplay.load([path])
+    assert set(data) == {int(k) for k in head["slots"]}
+    mtime = path.stat().st_mtime_ns
+    assert selfplay.collect(MECHANISM, macro, demo.roles, tmp_path, cfg) == [path]
+    assert path.stat().st_mtime_ns == mtime, "an instance on disk was collected again"
