@@ -9,8 +9,8 @@ import json
 import numpy as np
 
 from learn import selfplay
-from learn.train import DEMOS, demo_problem
 from learn.induction import induce
+from learn.train import DEMOS, demo_problem
 from mjx_tamp.sim.recording import Recording
 
 MECHANISM = "center_of_mass"  # two steps, solved within a few dozen samples
