@@ -3,8 +3,11 @@
 Per mechanism, on held-out seeds (never used in self-play), the planner runs the mechanism's
 macro once with the generic samplers and once with the learned ones from a checkpoint; with
 ``--loo`` it also trains with each object held out in turn and evaluates on that object.
-Writes ``benchmarks/results/learned_vs_generic.json``, prints a table, and draws the
-per-sampler breakdown (like the seed's Fig. 9) to ``learned_vs_generic_<mechanism>.png``.
+Writes ``benchmarks/results/learned_vs_generic.json`` (after every split, so an interrupted run
+keeps what it measured), prints a table, and draws the per-sampler breakdown (like the seed's
+Fig. 9) to ``learned_vs_generic_<mechanism>.png``. Besides samples to the first solution (which
+cannot fall below particles x steps), each row has the rollouts per solution a one-at-a-time
+search would need, from the per-step yields (:func:`one_at_a_time`).
 
     python benchmarks/learned_vs_generic.py --mechanisms hook --seeds 20
 """
@@ -31,22 +34,54 @@ RESULTS = Path(__file__).parent / "results"
 HELD_OUT_SEEDS = 1000  # evaluation seeds start here; self-play uses 100 and up
 
 
-def evaluate(mechanism, objects, seeds, cfg, macro, samplers) -> list[dict]:
+def evaluate(mechanism, objects, seeds, cfg, macro, samplers, label) -> list[dict]:
     runs = []
     for obj in objects:
         for seed in seeds:
             p = envs.make(mechanism, obj, seed)
             r = Planner(p.scene, dataclasses.replace(cfg, seed=seed), samplers).solve(
                 p.state, p.goal, [macro])
+            print(f"  {mechanism} {obj} seed {seed} ({label}): success={r.success}, "
+                  f"{r.rolled_out} samples, {r.wall_s:.0f} s", flush=True)
             runs.append({"obj": obj, "seed": seed, "success": r.success,
-                         "samples": r.rolled_out,
-                         "drawn": {k: v["candidates"] for k, v in r.sampler_counts.items()}})
+                         "samples": r.rolled_out, "wall_s": round(r.wall_s, 1),
+                         "drawn": {k: v["candidates"] for k, v in r.sampler_counts.items()},
+                         "step_yield": step_yields(r.accounting)})
     return runs
+
+
+def step_yields(accounting) -> list[list[int]]:
+    """[rolled out, survived] per step of the macro, summed over the solve's attempts."""
+    out: list[list[int]] = []
+    for attempt in accounting:
+        for k, st in enumerate(attempt):
+            if k == len(out):
+                out.append([0, 0])
+            out[k][0] += st.rolled_out
+            out[k][1] += st.survived
+    return out
+
+
+def one_at_a_time(runs) -> float | None:
+    """Rollouts a one-sample-at-a-time search would need per solution, from the pooled per-step
+    yields: sum over steps of rolled out / survived. Unlike samples to the first solution it
+    has no floor at particles x steps, so it shows a sampler's precision where a batch of
+    generic samples already holds a success; None if some step never survived."""
+    pooled: list[list[int]] = []
+    for r in runs:
+        for k, (n, s) in enumerate(r["step_yield"]):
+            if k == len(pooled):
+                pooled.append([0, 0])
+            pooled[k][0] += n
+            pooled[k][1] += s
+    if not pooled or any(s == 0 for _, s in pooled):
+        return None
+    return round(sum(n / s for n, s in pooled), 2)
 
 
 def summary(runs):
     ok = [r["samples"] for r in runs if r["success"]]
-    return (len(ok) / len(runs), statistics.median(ok) if ok else None)
+    return (len(ok) / len(runs), statistics.median(ok) if ok else None, one_at_a_time(runs))
 
 
 def plot(mechanism, generic, learned, path):
@@ -81,47 +116,68 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", type=int, default=20)
     p.add_argument("--budget", type=int, default=2000)
     p.add_argument("--loo", action="store_true", help="also leave-one-object-out")
+    p.add_argument("--particles", type=int, default=8,
+                   help="particles per step: samples to the first solution cannot fall below "
+                        "particles x steps, so a large batch hides a sampler's precision")
+    p.add_argument("--loo-seeds", type=int, default=6, help="self-play seeds per object for "
+                   "each leave-one-object-out checkpoint")
+    p.add_argument("--objects", nargs="*", default=None,
+                   help="evaluate on these objects only (default: all of the mechanism's)")
+    p.add_argument("--time-limit", type=float, default=150.0, help="seconds per solve")
+    p.add_argument("--out", type=Path, default=RESULTS / "learned_vs_generic.json")
     args = p.parse_args(argv)
     enable_compilation_cache()
-    cfg = PlannerConfig(particles=32, candidates=8, rounds=6, budget=args.budget,
-                        backend="mujoco", max_skeletons=1, time_limit_s=600.0)
+    cfg = PlannerConfig(particles=args.particles, candidates=8, rounds=6, budget=args.budget,
+                        backend="mujoco", max_skeletons=1, grow_skeletons=False,
+                        time_limit_s=args.time_limit)
     seeds = list(range(HELD_OUT_SEEDS, HELD_OUT_SEEDS + args.seeds))
+    header = {"machine": platform.platform(), "date": time.strftime("%Y-%m-%d"),
+              "seeds": seeds, "particles": args.particles, "budget": args.budget,
+              "time_limit_s": args.time_limit}
     rows = []
     for mech in args.mechanisms:
         objs = envs.variants(mech)
-        splits = [("held_out_seeds", objs, default_checkpoint(mech))]
+        evaluated = [o for o in objs if args.objects is None or o in args.objects]
+        if not evaluated:
+            p.error(f"none of --objects {args.objects} is an object of {mech}; allowed: "
+                    f"{', '.join(objs)}")
+        splits = [("held_out_seeds", evaluated, default_checkpoint(mech))]
         if args.loo:
-            for o in objs:
+            # one dataset for all of the mechanism's splits: an object's instances are
+            # collected once and each split trains on the instances of the other objects
+            data = Path("out/selfplay_loo") / mech
+            sp_seeds = tuple(range(100, 100 + args.loo_seeds))
+            for o in evaluated:
                 ck = Path(tempfile.mkdtemp()) / mech
                 train_mechanism(mech, ck, LearnConfig(selfplay=selfplay.SelfPlayConfig(
-                    objects=tuple(x for x in objs if x != o))))
+                    seeds=sp_seeds, objects=tuple(x for x in objs if x != o))), data_dir=data)
                 splits.append((f"held_out_object:{o}", [o], ck))
         for split, objects, ck in splits:
-            generic = evaluate(mech, objects, seeds, cfg, reference_macro(mech), None)
+            generic = evaluate(mech, objects, seeds, cfg, reference_macro(mech), None, "generic")
             macro, samplers = load_mechanism(ck, mech, cfg.candidates)
-            learned = evaluate(mech, objects, seeds, cfg, macro, samplers)
-            gs, gm = summary(generic)
-            ls, lm = summary(learned)
+            learned = evaluate(mech, objects, seeds, cfg, macro, samplers, "learned")
+            gs, gm, g1 = summary(generic)
+            ls, lm, l1 = summary(learned)
             rows.append({"mechanism": mech, "split": split, "budget": args.budget,
                          "n_instances": len(generic), "generic_success": gs,
                          "generic_median_samples": gm, "learned_success": ls,
-                         "learned_median_samples": lm, "generic_runs": generic,
+                         "learned_median_samples": lm, "generic_one_at_a_time": g1,
+                         "learned_one_at_a_time": l1, "generic_runs": generic,
                          "learned_runs": learned})
             if split == "held_out_seeds":
-                plot(mech, generic, learned, RESULTS / f"learned_vs_generic_{mech}.png")
+                plot(mech, generic, learned,
+                     args.out.with_name(f"{args.out.stem}_{mech}.png"))
             print(json.dumps({k: v for k, v in rows[-1].items() if "runs" not in k}),
                   flush=True)
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    header = {"machine": platform.platform(), "date": time.strftime("%Y-%m-%d"),
-              "seeds": seeds}
-    (RESULTS / "learned_vs_generic.json").write_text(json.dumps([{"header": header}] + rows,
-                                                                indent=1))
-    print(f"\n{'mechanism':<15}{'split':<28}{'generic ok':>11}{'median':>8}{'learned ok':>11}"
-          f"{'median':>8}")
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(json.dumps([{"header": header}] + rows, indent=1))
+    print(f"\n{'mechanism':<15}{'split':<28}{'generic ok':>11}{'median':>8}{'1-at-a-time':>12}"
+          f"{'learned ok':>11}{'median':>8}{'1-at-a-time':>12}")
     for r in rows:
         print(f"{r['mechanism']:<15}{r['split']:<28}{r['generic_success']:>11.2f}"
-              f"{r['generic_median_samples'] or '-':>8}{r['learned_success']:>11.2f}"
-              f"{r['learned_median_samples'] or '-':>8}")
+              f"{r['generic_median_samples'] or '-':>8}{r['generic_one_at_a_time'] or '-':>12}"
+              f"{r['learned_success']:>11.2f}{r['learned_median_samples'] or '-':>8}"
+              f"{r['learned_one_at_a_time'] or '-':>12}")
     return 0
 
 
