@@ -98,9 +98,9 @@ def plot(mechanism, generic, learned, path):
     fig, ax = plt.subplots(figsize=(5, 4))
     for x, runs in enumerate((generic, learned)):
         bottom = 0.0
-        for n in names:
+        for i, n in enumerate(names):  # one colour per sampler in both bars
             v = med(runs, n)
-            ax.bar(x, v, bottom=bottom, label=n if x == 0 else None)
+            ax.bar(x, v, bottom=bottom, color=f"C{i % 10}", label=n if x == 0 else None)
             bottom += v
     ax.set_xticks([0, 1], ["generic", "learned"])
     ax.set_ylabel("candidates drawn per sampler (median)")
