@@ -50,16 +50,22 @@ def evaluate(mechanism, objects, seeds, cfg, macro, samplers, label) -> list[dic
     return runs
 
 
-def step_yields(accounting) -> list[list[int]]:
-    """[rolled out, survived] per step of the macro, summed over the solve's attempts."""
+def pooled(per_step: list) -> list[list[int]]:
+    """[rolled out, survived] per step index, summed over sequences of (rolled out, survived)
+    pairs, one pair per step."""
     out: list[list[int]] = []
-    for attempt in accounting:
-        for k, st in enumerate(attempt):
+    for seq in per_step:
+        for k, (n, s) in enumerate(seq):
             if k == len(out):
                 out.append([0, 0])
-            out[k][0] += st.rolled_out
-            out[k][1] += st.survived
+            out[k][0] += n
+            out[k][1] += s
     return out
+
+
+def step_yields(accounting) -> list[list[int]]:
+    """[rolled out, survived] per step of the macro, summed over the solve's attempts."""
+    return pooled([[(st.rolled_out, st.survived) for st in attempt] for attempt in accounting])
 
 
 def one_at_a_time(runs) -> float | None:
@@ -67,16 +73,10 @@ def one_at_a_time(runs) -> float | None:
     yields: sum over steps of rolled out / survived. Unlike samples to the first solution it
     has no floor at particles x steps, so it shows a sampler's precision where a batch of
     generic samples already holds a success; None if some step never survived."""
-    pooled: list[list[int]] = []
-    for r in runs:
-        for k, (n, s) in enumerate(r["step_yield"]):
-            if k == len(pooled):
-                pooled.append([0, 0])
-            pooled[k][0] += n
-            pooled[k][1] += s
-    if not pooled or any(s == 0 for _, s in pooled):
+    steps = pooled([r["step_yield"] for r in runs])
+    if not steps or any(s == 0 for _, s in steps):
         return None
-    return round(sum(n / s for n, s in pooled), 2)
+    return round(sum(n / s for n, s in steps), 2)
 
 
 def summary(runs):
