@@ -10,6 +10,12 @@ cannot fall below particles x steps), each row has the rollouts per solution a o
 search would need, from the per-step yields (:func:`one_at_a_time`).
 
     python benchmarks/learned_vs_generic.py --mechanisms hook --seeds 20
+    python benchmarks/learned_vs_generic.py --mechanisms poke --append   # add rows to the file
+    python benchmarks/learned_vs_generic.py --combine a.json b.json      # merge runs' files
+
+The file's header lists every run that wrote into it (its command line, seeds, particles,
+budget and time limit); a row is kept per (mechanism, split), a later run's replacing an
+earlier one's.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import dataclasses
 import json
 import platform
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -110,6 +117,53 @@ def plot(mechanism, generic, learned, path):
     fig.savefig(path, dpi=110)
 
 
+def read_results(path: Path) -> tuple[list[dict], dict[tuple[str, str], dict]]:
+    """A result file's runs (one header each) and its rows by (mechanism, split)."""
+    try:
+        data = json.loads(path.read_text())
+        head = data[0]["header"]
+        return head.get("runs", [head]), {(r["mechanism"], r["split"]): r for r in data[1:]}
+    except (OSError, ValueError, KeyError, IndexError, TypeError) as e:
+        raise SystemExit(f"learned_vs_generic: {path} is not a result file of this benchmark "
+                         f"({type(e).__name__}: {e})") from None
+
+
+def write_results(path: Path, runs: list[dict], rows: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps([{"header": {"runs": runs}}, *rows.values()], indent=1))
+
+
+def plot_path(out: Path, mechanism: str) -> Path:
+    return out.with_name(f"{out.stem}_{mechanism}.png")
+
+
+def print_table(rows) -> None:
+    print(f"\n{'mechanism':<15}{'split':<28}{'generic ok':>11}{'median':>8}{'1-at-a-time':>12}"
+          f"{'learned ok':>11}{'median':>8}{'1-at-a-time':>12}")
+    for r in rows:
+        print(f"{r['mechanism']:<15}{r['split']:<28}{r['generic_success']:>11.2f}"
+              f"{r['generic_median_samples'] or '-':>8}{r['generic_one_at_a_time'] or '-':>12}"
+              f"{r['learned_success']:>11.2f}{r['learned_median_samples'] or '-':>8}"
+              f"{r['learned_one_at_a_time'] or '-':>12}")
+
+
+def combine(paths: list[Path], out: Path) -> int:
+    """One result file (and its plots) from several runs' files."""
+    runs, rows = [], {}
+    for path in paths:
+        file_runs, file_rows = read_results(path)
+        runs += file_runs
+        rows.update(file_rows)
+    write_results(out, runs, rows)
+    for r in rows.values():
+        if r["split"] == "held_out_seeds":
+            plot(r["mechanism"], r["generic_runs"], r["learned_runs"],
+                 plot_path(out, r["mechanism"]))
+    print(f"wrote {out} ({len(rows)} rows from {len(paths)} files)")
+    print_table(rows.values())
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--mechanisms", nargs="*", default=list(envs.ALL))
@@ -125,16 +179,26 @@ def main(argv=None) -> int:
                    help="evaluate on these objects only (default: all of the mechanism's)")
     p.add_argument("--time-limit", type=float, default=150.0, help="seconds per solve")
     p.add_argument("--out", type=Path, default=RESULTS / "learned_vs_generic.json")
+    p.add_argument("--append", action="store_true",
+                   help="merge into --out: keep its rows and runs, replace those re-measured")
+    p.add_argument("--combine", type=Path, nargs="+", default=None,
+                   help="run nothing: write the rows and runs of these result files into --out")
     args = p.parse_args(argv)
+    if args.combine:
+        return combine(args.combine, args.out)
     enable_compilation_cache()
     cfg = PlannerConfig(particles=args.particles, candidates=8, rounds=6, budget=args.budget,
                         backend="mujoco", max_skeletons=1, grow_skeletons=False,
                         time_limit_s=args.time_limit)
     seeds = list(range(HELD_OUT_SEEDS, HELD_OUT_SEEDS + args.seeds))
+    argv = sys.argv[1:] if argv is None else list(argv)
     header = {"machine": platform.platform(), "date": time.strftime("%Y-%m-%d"),
               "seeds": seeds, "particles": args.particles, "budget": args.budget,
-              "time_limit_s": args.time_limit}
-    rows = []
+              "time_limit_s": args.time_limit,
+              "command": " ".join(["python benchmarks/learned_vs_generic.py", *argv]),
+              "mechanisms": args.mechanisms}
+    runs, rows = read_results(args.out) if args.append and args.out.exists() else ([], {})
+    runs = runs + [header]
     for mech in args.mechanisms:
         objs = envs.variants(mech)
         evaluated = [o for o in objs if args.objects is None or o in args.objects]
@@ -158,26 +222,17 @@ def main(argv=None) -> int:
             learned = evaluate(mech, objects, seeds, cfg, macro, samplers, "learned")
             gs, gm, g1 = summary(generic)
             ls, lm, l1 = summary(learned)
-            rows.append({"mechanism": mech, "split": split, "budget": args.budget,
-                         "n_instances": len(generic), "generic_success": gs,
-                         "generic_median_samples": gm, "learned_success": ls,
-                         "learned_median_samples": lm, "generic_one_at_a_time": g1,
-                         "learned_one_at_a_time": l1, "generic_runs": generic,
-                         "learned_runs": learned})
+            row = {"mechanism": mech, "split": split, "budget": args.budget,
+                   "n_instances": len(generic), "generic_success": gs,
+                   "generic_median_samples": gm, "learned_success": ls,
+                   "learned_median_samples": lm, "generic_one_at_a_time": g1,
+                   "learned_one_at_a_time": l1, "generic_runs": generic, "learned_runs": learned}
+            rows[(mech, split)] = row
             if split == "held_out_seeds":
-                plot(mech, generic, learned,
-                     args.out.with_name(f"{args.out.stem}_{mech}.png"))
-            print(json.dumps({k: v for k, v in rows[-1].items() if "runs" not in k}),
-                  flush=True)
-            args.out.parent.mkdir(parents=True, exist_ok=True)
-            args.out.write_text(json.dumps([{"header": header}] + rows, indent=1))
-    print(f"\n{'mechanism':<15}{'split':<28}{'generic ok':>11}{'median':>8}{'1-at-a-time':>12}"
-          f"{'learned ok':>11}{'median':>8}{'1-at-a-time':>12}")
-    for r in rows:
-        print(f"{r['mechanism']:<15}{r['split']:<28}{r['generic_success']:>11.2f}"
-              f"{r['generic_median_samples'] or '-':>8}{r['generic_one_at_a_time'] or '-':>12}"
-              f"{r['learned_success']:>11.2f}{r['learned_median_samples'] or '-':>8}"
-              f"{r['learned_one_at_a_time'] or '-':>12}")
+                plot(mech, generic, learned, plot_path(args.out, mech))
+            print(json.dumps({k: v for k, v in row.items() if "runs" not in k}), flush=True)
+            write_results(args.out, runs, rows)
+    print_table(rows.values())
     return 0
 
 
