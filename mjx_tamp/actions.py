@@ -107,6 +107,9 @@ def _offset(p: Pose, local: np.ndarray | None = None, world: np.ndarray | None =
         pos = pos + jnp.asarray(world, jnp.float32)
     return Pose(pos, p.quat)
 
+_AWAY = -10.0
+"""Height (m) an object put away for a check is moved to: far below the table, out of reach."""
+
 
 class Proposer:
     """Builds proposals for one scene; holds the collision checker and compiled IK shapes."""
@@ -215,6 +218,27 @@ class Proposer:
             if prop.call is not None:
                 out.append(obj)
         return tuple(out)
+
+    def graspable_in(self, key: jax.Array, states: State, obj: str, sampler: Sampler,
+                     home: np.ndarray, held: tuple[str, ...] = ()) -> np.ndarray:
+        """Per state (M,), whether some grasp of ``obj`` drawn by ``sampler`` passes the cheap
+        checks once the hand is free: the arm at ``home`` and the ``held`` objects (a tool,
+        to be put down first) taken out of the scene."""
+        from mjx_tamp.symbolic.operators import basis_schemas, ground_op
+
+        qpos = np.array(states.qpos, np.float64)
+        qpos[:, self.scene.arm_qpos_adr] = home
+        qpos[:, self.scene.finger_qpos_adr] = panda.FINGER_TRAVEL
+        for name in held:
+            adr = self.scene.object_qpos_adr[self.scene.object_index(name)]
+            qpos[:, adr:adr + 3] = (0.0, 0.0, _AWAY)
+        free = State(qpos, np.zeros_like(np.asarray(states.qvel)))
+        grasp = ground_op(basis_schemas()["grasp"], (obj,))
+        prop = self.propose(key, grasp, free, {SlotKind.GRASP: sampler}, SampleCounter(),
+                            len(qpos) * getattr(sampler, "n", 8))
+        out = np.zeros(len(qpos), bool)
+        out[np.asarray(prop.parent, int)] = True
+        return out
 
     # -- one builder per operator: (args for the call, ok mask, slot values, allowed bodies) --
 

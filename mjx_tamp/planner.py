@@ -56,6 +56,9 @@ _log = logging.getLogger(__name__)
 
 GENERIC = "generic"
 MOVED = 0.01
+GRASP_CHECK_DRAWS = 32
+"""Generic grasps drawn per rolled-out state to confirm that a push left its target graspable
+(the initial check draws 512 for one state; a pushed-out object takes few grasps)."""
 """move-with-contact must displace its target by at least this much (m) to count."""
 
 
@@ -125,6 +128,7 @@ class OpStats:
     ik_rejected: int = 0
     path_rejected: int = 0
     rolled_out: int = 0
+    not_graspable: int = 0  # showed the effects but left the target with no valid grasp
     survived: int = 0
     propose_s: float = 0.0
     rollout_s: float = 0.0
@@ -440,6 +444,11 @@ class Planner:
                         op, atoms[p], res.atoms[i], states.qpos[p], State(end_q[i], end_v[i]),
                         scene)
                     good[i] &= not last or goal <= res.atoms[i]
+                if good.any() and op.schema.kind is OpKind.MOVE_WITH_CONTACT:
+                    key, sub = jax.random.split(key)
+                    shown = int(good.sum())
+                    good[good] = self._left_graspable(sub, op, init, end_q[good], end_v[good])
+                    st.not_graspable += shown - int(good.sum())
                 if self._recorder is not None:
                     self._recorder(k, op, slot, states.qpos[parents], prop.values, good, ids)
                 for i in np.flatnonzero(good):
@@ -459,9 +468,10 @@ class Planner:
                     break
             st.survived = len(records)
             if progress:
+                after = f", {st.not_graspable} left it ungraspable" if st.not_graspable else ""
                 progress(f"  {op}: {st.survived} survived of {st.rolled_out} rolled out "
                          f"({st.drawn} drawn, {st.sampler_rejected} invalid, "
-                         f"{st.ik_rejected} no IK, {st.path_rejected} path blocked)")
+                         f"{st.ik_rejected} no IK, {st.path_rejected} path blocked{after})")
             if not records:
                 return None, rolled, None
             history.append(records)
@@ -477,6 +487,24 @@ class Planner:
             atoms = [surv_atoms[c] for c in choice]
             rec_idx = choice
         return None, rolled, None
+
+    def _left_graspable(self, key, op: GroundOp, init: State, qpos, qvel) -> np.ndarray:
+        """A push claims that its target is graspable afterwards (that is what the search
+        planned it for: the flat object overhangs the edge, the cube is out of the tunnel);
+        per end state, whether a generic grasp of it passes the cheap checks with the hand
+        free. Without this the particles fill with pushes that moved the target a little."""
+        claims = [a.args[0] for a in op.add if a.pred is Pred.GRASPABLE]
+        if not claims:
+            return np.ones(len(qpos), bool)
+        held = tuple(op.binding[v] for v in ("?tool",) if v in op.binding)
+        sampler = dataclasses.replace(self.samplers[GENERIC][SlotKind.GRASP],
+                                      n=GRASP_CHECK_DRAWS)
+        home = init.qpos[self.scene.arm_qpos_adr]
+        ok = np.ones(len(qpos), bool)
+        for i, obj in enumerate(claims):
+            ok &= self.proposer.graspable_in(jax.random.fold_in(key, i), State(qpos, qvel), obj,
+                                             sampler, home, held)
+        return ok
 
     @staticmethod
     def _extract(history, index, end):

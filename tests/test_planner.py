@@ -3,6 +3,7 @@ plans that replay to the goal in native MuJoCo, and clear failures for unsolvabl
 
 import dataclasses
 
+import jax
 import numpy as np
 import pytest
 
@@ -110,3 +111,32 @@ def test_a_state_the_arm_holds_up_does_not_stand_without_it():
     alone = State(qpos, np.zeros_like(np.asarray(end.qvel)))
     assert on("cube", "slope") in abstract(scene, alone)[0]  # at this instant it still rests
     assert not stands_without_the_arm(scene, alone, abstract(scene, alone)[0])
+
+
+def test_a_push_must_leave_its_target_graspable_with_the_hand_free():
+    """The check behind a push's claim graspable(target): the cube in the tunnel has no valid
+    grasp; pushed out of the far mouth it has; a held tool lying across it blocks every grasp
+    unless it is named as held (it will be put down first)."""
+    from mjx_tamp.samplers import GraspSampler
+
+    problem = envs.make("poke", "wooden_stick", 0)
+    scene = problem.scene
+    planner = Planner(scene, CONFIG)
+    out = problem.state.qpos.copy()
+    for name, pos in (("target", (0.55, 0.32, 0.025)), ("wooden_stick", (0.55, 0.32, 0.058))):
+        adr = scene.object_qpos_adr[scene.object_index(name)]
+        out[adr:adr + 7] = (*pos, 1.0, 0.0, 0.0, 0.0)
+    across = out.copy()  # the stick (along x) lies across the cube's top
+    clear = out.copy()
+    adr = scene.object_qpos_adr[scene.object_index("wooden_stick")]
+    clear[adr:adr + 3] = problem.state.qpos[adr:adr + 3]
+    qpos = np.stack([problem.state.qpos, clear, across, across])
+    home = problem.state.qpos[scene.arm_qpos_adr]
+    sampler = GraspSampler(n=32)
+    states = State(qpos, np.zeros((4, scene.nv)))
+    key = jax.random.PRNGKey(0)
+    free = planner.proposer.graspable_in(key, states, "target", sampler, home)
+    held = planner.proposer.graspable_in(key, states, "target", sampler, home,
+                                         ("wooden_stick",))
+    assert free.tolist()[:3] == [False, True, False]
+    assert held.tolist() == [False, True, True, True]

@@ -13,7 +13,7 @@ class Pred(enum.Enum):
     HAND_EMPTY = "hand-empty"
     IN_CONTACT = "in-contact"
     REACHABLE = "reachable"  # some point of the object lies within the arm's top-down reach
-    GRASPABLE = "graspable"  # planning only: some generic grasp of it passes the cheap checks
+    GRASPABLE = "graspable"  # some generic grasp passes the cheap checks (not in rollout atoms)
 
 
 ARITY = {Pred.ON: 2, Pred.HOLDING: 1, Pred.HAND_EMPTY: 0, Pred.IN_CONTACT: 2,
