@@ -73,8 +73,13 @@ class PokeSlopeBlockerEnv(MechanismEnv):
 
     def layout(self, variant: str, config: EnvConfig) -> Layout:
         target, tunnel = tunnel_with_target(TUNNEL_XY, model="slider")
-        slots = (Slot(variant, variant, xy=(0.3, -0.02)), target)
-        return Layout(slots, (tunnel, slope_at((0.55, -0.27))),
+        # The tool lies where the poke environment has it. The slope stands clear of the lane
+        # the poke needs (the arm pushes along +y into the tunnel's near mouth): at (0.55, -0.27)
+        # it was in that lane (pushes collided with it), and with the tool at (0.3, -0.02)
+        # none of 73 pokes rolled out at seed 0 passed (the stick slipped from the fingers, or
+        # the cube did not move); from here 17 of 59 did.
+        slots = (Slot(variant, variant, xy=(0.42, -0.25)), target)
+        return Layout(slots, (tunnel, slope_at((0.3, 0.38))),
                       frozenset({on("target", "slope"), hand_empty()}),
                       {"tool": variant, "target": "target"})
 
