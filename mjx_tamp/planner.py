@@ -56,10 +56,10 @@ _log = logging.getLogger(__name__)
 
 GENERIC = "generic"
 MOVED = 0.01
-GRASP_CHECK_DRAWS = 32
-"""Generic grasps drawn per rolled-out state to confirm that a push left its target graspable
-(the initial check draws 512 for one state; a pushed-out object takes few grasps)."""
 """move-with-contact must displace its target by at least this much (m) to count."""
+GRASP_CHECK_DRAWS = 32
+"""Generic grasps drawn per rolled-out state to confirm that a step left an object graspable
+(:func:`left_graspable`; the initial check draws 512 for one state)."""
 
 
 class Failure(enum.Enum):
@@ -210,6 +210,20 @@ def _distinct(gen, init: frozenset[Atom], macros: Mapping[str, Macro],
             state = after
         if ok:
             yield skel
+
+
+def left_graspable(op: GroundOp, nxt: GroundOp) -> tuple[str, ...]:
+    """The objects ``op`` must leave graspable, checked in its rolled-out end states: the
+    target of a push (its effect graspable(target) is a claim: the flat object overhangs the
+    edge, the cube is out of the tunnel; unchecked, the particles filled with pokes that moved
+    the cube 7 cm inside the tunnel), and what ``nxt`` grasps if ``op`` acted on it (the board
+    the weight was placed on must be tipped; the tool put down must be within a grasp)."""
+    out = []
+    if op.schema.kind is OpKind.MOVE_WITH_CONTACT:
+        out += [a.args[0] for a in op.add if a.pred is Pred.GRASPABLE]
+    if nxt.schema.kind is OpKind.GRASP and nxt.args[0] in op.args:
+        out.append(nxt.args[0])
+    return tuple(dict.fromkeys(out))
 
 
 def _effects_hold(op: GroundOp, before: frozenset[Atom], after: frozenset[Atom],
@@ -409,6 +423,7 @@ class Planner:
             if not ready.any():
                 return None, rolled, None
             last = k == len(steps) - 1
+            must_grasp = () if last else left_graspable(op, steps[k + 1][0])
             surv_states, surv_atoms, records = [], [], []
             for _ in range(cfg.rounds):
                 if rolled >= cfg.budget:
@@ -444,10 +459,11 @@ class Planner:
                         op, atoms[p], res.atoms[i], states.qpos[p], State(end_q[i], end_v[i]),
                         scene)
                     good[i] &= not last or goal <= res.atoms[i]
-                if good.any() and op.schema.kind is OpKind.MOVE_WITH_CONTACT:
+                if good.any() and must_grasp:
                     key, sub = jax.random.split(key)
                     shown = int(good.sum())
-                    good[good] = self._left_graspable(sub, op, init, end_q[good], end_v[good])
+                    good[good] = self._left_graspable(sub, must_grasp, op, init, end_q[good],
+                                                      end_v[good])
                     st.not_graspable += shown - int(good.sum())
                 if self._recorder is not None:
                     self._recorder(k, op, slot, states.qpos[parents], prop.values, good, ids)
@@ -488,20 +504,17 @@ class Planner:
             rec_idx = choice
         return None, rolled, None
 
-    def _left_graspable(self, key, op: GroundOp, init: State, qpos, qvel) -> np.ndarray:
-        """A push claims that its target is graspable afterwards (that is what the search
-        planned it for: the flat object overhangs the edge, the cube is out of the tunnel);
-        per end state, whether a generic grasp of it passes the cheap checks with the hand
-        free. Without this the particles fill with pushes that moved the target a little."""
-        claims = [a.args[0] for a in op.add if a.pred is Pred.GRASPABLE]
-        if not claims:
-            return np.ones(len(qpos), bool)
+    def _left_graspable(self, key, objects: tuple[str, ...], op: GroundOp, init: State, qpos,
+                        qvel) -> np.ndarray:
+        """Per end state of ``op``, whether each of ``objects`` has a generic grasp that passes
+        the cheap checks with the hand free: the arm at its initial pose, a tool that ``op``
+        holds taken out of the scene (it is put down before the grasp)."""
         held = tuple(op.binding[v] for v in ("?tool",) if v in op.binding)
         sampler = dataclasses.replace(self.samplers[GENERIC][SlotKind.GRASP],
                                       n=GRASP_CHECK_DRAWS)
         home = init.qpos[self.scene.arm_qpos_adr]
         ok = np.ones(len(qpos), bool)
-        for i, obj in enumerate(claims):
+        for i, obj in enumerate(objects):
             ok &= self.proposer.graspable_in(jax.random.fold_in(key, i), State(qpos, qvel), obj,
                                              sampler, home, held)
         return ok
