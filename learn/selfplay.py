@@ -5,7 +5,8 @@ For each (object, seed) instance the macro is bound to the instance's objects by
 skeleton searched with the batched planner in collect mode; the planner's recorder hands over
 every rolled-out batch. A sample is a *success* when its own operator showed its effects and a
 *winner* when it lies on a path of samples that reached the goal. One ``.npz`` file per instance
-makes the dataset resumable: instances already on disk are skipped.
+makes the dataset resumable: instances already on disk are skipped, but only in a directory
+whose manifest (``selfplay.json``: macro, feature spec, planner settings) matches the run's.
 """
 
 from __future__ import annotations
@@ -52,6 +53,40 @@ def bind_macro(macro: Macro, demo_roles: dict[str, str], roles: dict[str, str]):
     return ground_op(schema, tuple(args))
 
 
+MANIFEST = "selfplay.json"
+"""What a dataset directory was collected with; instances are only reused under the same one."""
+
+
+def manifest(mechanism: str, macro: Macro, config: SelfPlayConfig, spec: FeatureSpec) -> dict:
+    """Everything an instance file depends on besides its object and seed."""
+    import mjx_tamp
+
+    planner = dataclasses.asdict(dataclasses.replace(config.planner, seed=0))
+    return json.loads(json.dumps({
+        "mechanism": mechanism, "mjx_tamp": mjx_tamp.__version__,
+        "macro": [f"{s.schema}({', '.join(s.args)})" for s in macro.steps],
+        "feature_spec": spec.to_dict(), "planner": planner,
+        "max_attempts": config.max_attempts, "solutions": config.solutions}))
+
+
+def _claim(out: Path, want: dict) -> None:
+    """Writes ``out``'s manifest, or refuses a directory collected with anything else."""
+    path = out / MANIFEST
+    if path.exists():
+        have = json.loads(path.read_text())
+        if have != want:
+            diff = sorted(k for k in want.keys() | have.keys() if have.get(k) != want.get(k))
+            raise ConfigError(f"self-play dataset {out} was collected with other settings "
+                              f"({', '.join(diff)} differ, see {path}); pass another data "
+                              f"directory or delete this one")
+    elif any(out.glob("*.npz")):
+        raise ConfigError(f"self-play dataset {out} holds instance files but no {MANIFEST}, so "
+                          f"what collected them is unknown; pass another data directory or "
+                          f"delete this one")
+    else:
+        path.write_text(json.dumps(want, indent=1))
+
+
 def collect(mechanism: str, macro: Macro, demo_roles: dict[str, str], out: str | Path,
             config: SelfPlayConfig = SelfPlayConfig(), spec: FeatureSpec = FeatureSpec(),
             progress=None) -> list[Path]:
@@ -60,6 +95,7 @@ def collect(mechanism: str, macro: Macro, demo_roles: dict[str, str], out: str |
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    _claim(out, manifest(mechanism, macro, config, spec))
     objects = config.objects or envs.variants(mechanism)
     jobs = [(o, s) for o in objects for s in config.seeds]
     files = []

@@ -7,10 +7,12 @@ import dataclasses
 import json
 
 import numpy as np
+import pytest
 
 from learn import selfplay
 from learn.induction import induce
 from learn.train import DEMOS, demo_problem
+from mjx_tamp.errors import ConfigError
 from mjx_tamp.sim.recording import Recording
 
 MECHANISM = "center_of_mass"  # two steps, solved within a few dozen samples
@@ -40,3 +42,10 @@ def test_self_play_goes_on_after_a_success_and_resumes(tmp_path):
     mtime = path.stat().st_mtime_ns
     assert selfplay.collect(MECHANISM, macro, demo.roles, tmp_path, cfg) == [path]
     assert path.stat().st_mtime_ns == mtime, "an instance on disk was collected again"
+    # the same directory under other settings is refused, not silently reused
+    other = dataclasses.replace(cfg, solutions=3)
+    with pytest.raises(ConfigError, match="solutions differ"):
+        selfplay.collect(MECHANISM, macro, demo.roles, tmp_path, other)
+    (tmp_path / selfplay.MANIFEST).unlink()
+    with pytest.raises(ConfigError, match="no selfplay.json"):
+        selfplay.collect(MECHANISM, macro, demo.roles, tmp_path, cfg)
