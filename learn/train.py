@@ -29,8 +29,12 @@ from mjx_tamp.symbolic import Macro, SlotKind, Step
 
 DEMOS = Path(envs.__file__).parent / "demos"
 CHECKPOINTS = Path(__file__).parent / "checkpoints"
-MIN_WINNERS = 40
-"""Below this many goal-reaching samples a step trains on its step-level successes."""
+MIN_WINNERS = 10
+"""Below this many goal-reaching samples a step trains on its step-level successes (10 is also
+the fewest a model is fit on). Few winners beat many step successes: the poke's 15 winning
+stick grasps hold it at the far end, most of its 1,181 successful grasps do not (at 40 the
+learned poke's contact step kept 0-3 of 13-31 rollouts at the composite's seed 0, at 10 it
+kept 12 of 51)."""
 
 
 @dataclasses.dataclass(frozen=True)

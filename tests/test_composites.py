@@ -92,9 +92,9 @@ def test_the_search_over_six_mechanisms_finds_the_composition(name, problems, in
     assert mechanisms, "the composition is made of the induced mechanisms"
 
 
-# edge_lever and poke_slope_blocker are not solved reliably yet (each needs a chain of rare
-# generic events; benchmarks/composition.py measures them), so only this one is a test.
-SOLVED = ("hook_center_of_mass",)
+# edge_lever is not solved yet (its weight's placement must tip the board, and the pushes, grasps
+# and placements before it rarely leave one that does; benchmarks/composition.py measures it).
+SOLVED = ("hook_center_of_mass", "poke_slope_blocker")
 
 
 @pytest.mark.slow
