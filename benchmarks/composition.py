@@ -81,11 +81,23 @@ def main(argv=None) -> int:
                         backend="mujoco", time_limit_s=args.time_limit)
     header = {"machine": platform.platform(), "date": time.strftime("%Y-%m-%d"),
               "config": {k: v for k, v in vars(cfg).items() if k != "motion"},
+              "note": "the config of the last run; each row's 'run' has its own settings",
               "basis_max_skeleton_length": BASIS_LENGTH}
     out = RESULTS / "composition.json"
     RESULTS.mkdir(parents=True, exist_ok=True)
-    # rows of (task, mode) pairs not rerun now are kept from the last run
-    old = json.loads(out.read_text())[1:] if out.exists() else []
+    # rows of (task, mode) pairs not rerun now are kept from the last run, each with the
+    # settings it was measured under
+    run_info = {"date": header["date"], "budget": args.budget, "time_limit_s": args.time_limit,
+                "seeds": args.seeds}
+    old = []
+    if out.exists():
+        data = json.loads(out.read_text())
+        was = data[0]["header"]
+        for r in data[1:]:
+            r.setdefault("run", {"date": was.get("date"), "budget": was["config"]["budget"],
+                                 "time_limit_s": was["config"]["time_limit_s"],
+                                 "seeds": r.get("n_seeds")})
+            old.append(r)
     rerun = {(t, m) for t in args.tasks for m in args.modes}
     rows = [r for r in old if (r["task"], r["mode"]) not in rerun]
     for task in args.tasks:
@@ -103,7 +115,7 @@ def main(argv=None) -> int:
                     render_replay(problem.scene, replay, d / f"{task}.gif", d / f"{task}.png",
                                   fps=10, width=320, height=240)
                     gif_done = True
-            rows.append(summarise(task, mode, runs))
+            rows.append({**summarise(task, mode, runs), "run": run_info})
             order = {(t, m): i for i, (t, m) in enumerate(
                 (t, m) for t in envs.COMPOSITES for m in MODES)}
             rows.sort(key=lambda r: order[r["task"], r["mode"]])

@@ -59,7 +59,11 @@ MOVED = 0.01
 """move-with-contact must displace its target by at least this much (m) to count."""
 GRASP_CHECK_DRAWS = 32
 """Generic grasps drawn per rolled-out state to confirm that a step left an object graspable
-(:func:`left_graspable`; the initial check draws 512 for one state)."""
+(:func:`left_graspable`): one valid in 32 means roughly 3% of grasps are, enough for the next
+step to find some. It misses states with fewer: of 32 states of the lever's tipped board
+(~0.5% valid) 32 draws passed 53%, 128 draws 97% (0.3 s and 1.0 s for the 32 states); but with
+128 the learned poke_slope_blocker solve at seed 0 kept cubes barely out of the tunnel, whose
+grasps then failed, and spent its 8,000 samples (with 32: solved at try 103)."""
 
 
 class Failure(enum.Enum):
