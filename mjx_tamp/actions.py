@@ -107,6 +107,7 @@ def _offset(p: Pose, local: np.ndarray | None = None, world: np.ndarray | None =
         pos = pos + jnp.asarray(world, jnp.float32)
     return Pose(pos, p.quat)
 
+
 _AWAY = -10.0
 """Height (m) an object put away for a check is moved to: far below the table, out of reach."""
 
