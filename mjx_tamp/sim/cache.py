@@ -7,6 +7,7 @@ when set (``off`` disables the cache), else ``$XDG_CACHE_HOME/mjx_tamp/jax`` (``
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 from pathlib import Path
@@ -44,4 +45,20 @@ def enable_compilation_cache() -> Path | None:
     return path
 
 
-__all__ = ["ENV_VAR", "cache_dir", "enable_compilation_cache"]
+@contextlib.contextmanager
+def not_written():
+    """Compiles inside are not written to the persistent cache. Serialising the MJX rollout
+    executables segfaulted inside jaxlib 0.9.2 (``executable.serialize()`` in
+    ``put_executable_and_time``), in three cold-cache full test runs, at different MJX compiles;
+    the rollout module keeps its compiled functions in memory for the process instead."""
+    import jax
+
+    old = jax.config.jax_persistent_cache_min_compile_time_secs
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1e9)
+    try:
+        yield
+    finally:
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", old)
+
+
+__all__ = ["ENV_VAR", "cache_dir", "enable_compilation_cache", "not_written"]

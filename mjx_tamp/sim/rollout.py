@@ -425,7 +425,7 @@ def _compiled(scene: Scene, limits: Limits, chunk: int, n_wp: int, batching: Bat
               settings: SimSettings):
     """(compiled function, compile seconds: 0 when reused) for this scene structure and sizes."""
 
-    from mjx_tamp.sim.cache import enable_compilation_cache
+    from mjx_tamp.sim.cache import enable_compilation_cache, not_written
 
     enable_compilation_cache()
     mx = mjx_model(scene, settings)
@@ -443,7 +443,8 @@ def _compiled(scene: Scene, limits: Limits, chunk: int, n_wp: int, batching: Bat
                     np.zeros((chunk, n_wp), f32), np.zeros(chunk, f32)),
             np.zeros(len(scene.body_names), bool), np.zeros((chunk, 2), np.int32))
     t0 = time.perf_counter()
-    fn = _mjx_fn(ndev, limits, dt, batching).lower(*args).compile()
+    with not_written():
+        fn = _mjx_fn(ndev, limits, dt, batching).lower(*args).compile()
     dt_c = time.perf_counter() - t0
     _log.info("compiled the MJX rollout (chunk %d, %d waypoints, %d devices) in %.1f s",
               chunk, n_wp, ndev, dt_c)
