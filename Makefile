@@ -30,8 +30,14 @@ venv: $(STAMP)
 demo: sysdeps $(STAMP)
 	$(VENV)/bin/mjx-tamp demo --out out
 
+# The MJX modules run first, in a process of their own: late in one long process, XLA's compile
+# (or serialisation) of the big MJX rollout segfaulted, three times in cold-cache runs, in
+# whichever MJX module came after most of the suite. A larger stack, in case it is recursion.
+MJX_TESTS = tests/test_rollout.py tests/test_backend_agreement.py tests/test_sim_agreement.py
+
 test: sysdeps $(STAMP)
-	$(PY) -m pytest -q
+	ulimit -s 65536 2>/dev/null || true; $(PY) -m pytest -q $(MJX_TESTS) && \
+	$(PY) -m pytest -q $(addprefix --ignore=,$(MJX_TESTS))
 
 lint: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[dev]"
