@@ -35,11 +35,11 @@ def _no_cache_writes():
     """These whole-second MJX scans stay out of the persistent compilation cache: in two full
     suite runs (jaxlib 0.9.2, 2026-12-15) the process segfaulted inside the cache while
     deserialising (warm cache) and serialising (cold cache) one of them; alone, and after the
-    self-play test, they passed. Executables below the minimum compile time are not written."""
-    old = jax.config.jax_persistent_cache_min_compile_time_secs
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1e9)
-    yield
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", old)
+    self-play test, they passed."""
+    from mjx_tamp.sim.cache import not_written
+
+    with not_written():
+        yield
 
 CASES = [(e, v) for e in envs.ALL for v in envs.variants(e)]
 FIRST = {e: envs.variants(e)[0] for e in envs.ALL}

@@ -47,9 +47,9 @@ def enable_compilation_cache() -> Path | None:
 
 @contextlib.contextmanager
 def not_written():
-    """Compiles inside are not written to the persistent cache. Serialising the MJX rollout
-    executables segfaulted inside jaxlib 0.9.2 (``executable.serialize()`` in
-    ``put_executable_and_time``), in three cold-cache full test runs, at different MJX compiles;
+    """Compiles inside are not written to the persistent cache (their compile time is below
+    the raised minimum). Serialising MJX executables segfaulted inside jaxlib 0.9.2
+    (``executable.serialize()`` in ``put_executable_and_time``) in cold-cache full test runs;
     the rollout module keeps its compiled functions in memory for the process instead."""
     import jax
 
