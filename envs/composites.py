@@ -33,7 +33,8 @@ from mjx_tamp.symbolic import hand_empty, holding, on
 
 class EdgeLeverEnv(MechanismEnv):
     name = "edge_lever"
-    variants = ("calculator", "plate")
+    # Flat weights that fit between the board's guides (a plate, 20 cm across, rests on them)
+    variants = ("calculator", "caliper")
     variant_role = "weight"
     description = "push a flat weight over the edge, tip the lever with it, grasp the board"
     mechanisms = ("edge", "lever")

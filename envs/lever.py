@@ -19,9 +19,9 @@ fence ends the creep within about 2 cm and keeps a weight from sliding off the f
 taller fulcrum with the far end landing on the table instead tips the board 22 degrees: the box
 then slid off.)
 
-The board is light (a balsa-like 40 g) so that even the lightest weight, a 20 g walnut, outweighs
-it on the far arm: 20 g x ~9 cm = 1.8e-3 kg m against at most 40 g x 2.5 cm = 1.0e-3 kg m with
-the board's x jitter.
+The board is light (a balsa-like 40 g) so that even a 20 g walnut outweighs it on the far arm:
+20 g x ~9 cm = 1.8e-3 kg m against at most 40 g x 2.5 cm = 1.0e-3 kg m with the board's x
+jitter. (The walnut is no longer one of the weights: the hand cannot take it from the table.)
 """
 
 from __future__ import annotations
@@ -85,6 +85,7 @@ FENCE_GAP = 0.022  # the fence's inner face this far beyond the resting board's 
 FENCE_HALF_X = 0.006
 FENCE_RISE = 0.02  # the fence's top this far above the tipped board's far end (top face)
 STEP_DEPTH = 0.05  # how far in from the fence the stop's flat top reaches
+FENCE_LEAN = float(np.deg2rad(12.0))  # the fence's lean away from the board (see ``stop``)
 
 
 def _far_end_tipped() -> np.ndarray:
@@ -102,14 +103,23 @@ def fence_x(gap: float = FENCE_GAP) -> float:
 
 def stop() -> Shape:
     """A step under the board's far end, on which its bottom edge lands when it tips, and, just
-    beyond the end, a low fence (the frame's origin is on the table at the fence's inner face).
-    MuJoCo's soft contacts let a loaded board creep down its slope (mm/s); the fence ends the
-    creep, and keeps a weight from sliding off the far end."""
+    beyond the end, a low fence (the frame's origin is on the table at the fence's inner face,
+    at the step's height). MuJoCo's soft contacts let a loaded board creep down its slope
+    (mm/s); the fence ends the creep, and keeps a weight from sliding off the far end.
+
+    The fence leans out by ``FENCE_LEAN`` above the step. Upright, it locked a bare board whose
+    near end a push had lifted and whose far edge it had slid against the fence: tipped back
+    toward level about the fulcrum, the far edge moves out, into an upright fence, so the board
+    stayed tipped 13 degrees without a weight (with a slippery fence too), and the hand took it
+    without the lever. Leaning 10 degrees or more, the fence lets it fall back (at 8, not)."""
     z = float(_far_end_tipped()[1])
     top = z + 2 * BOARD_HALF[2] + FENCE_RISE
+    t, lean = FENCE_HALF_X, FENCE_LEAN
+    h = (top - z) / 2 / np.cos(lean)  # the inner face rises from (0, z) to the height ``top``
+    centre = (t * np.cos(lean) + h * np.sin(lean), 0.0, z - t * np.sin(lean) + h * np.cos(lean))
     return Shape("stop", (
-        box((STEP_DEPTH / 2, REST_LENGTH, z / 2), pos=(-STEP_DEPTH / 2, 0.0, z / 2)),
-        box((FENCE_HALF_X, REST_LENGTH, top / 2), pos=(FENCE_HALF_X, 0.0, top / 2)),
+        box((STEP_DEPTH / 2 + t, REST_LENGTH, z / 2), pos=(-STEP_DEPTH / 2 + t, 0.0, z / 2)),
+        box((t, REST_LENGTH, h), pos=centre, euler=(0.0, lean, 0.0)),
     ), mass=1.0, friction=0.8, rgba=(0.35, 0.35, 0.4, 1.0))
 
 
@@ -160,28 +170,33 @@ def board_pose() -> tuple[float, float]:
 
 
 GUIDE_GAP = 0.008  # between each side of the board and its guide
-GUIDE_RISE = 0.012  # the guides' tops above the resting board's top face
+GUIDE_RISE = 0.03  # the guides' tops above the resting board's top face (see ``guides``)
 GUIDE_HALF_Y = 0.005
+GUIDE_OVERHANG = 0.01  # the rails begin this far before the board's near end
 GUIDED_FENCE_GAP = 0.01  # less than a finger (1.8 cm): no push from behind the far end
 
 
 def guides() -> Shape:
-    """Two rails along the board's sides, from the rest to the fence (frame origin on the table
-    midway between them, at the rest's x): with a fence closer behind the far end, they keep a
-    push from sliding the board off its rig, and leave its near end, which overhangs the rest,
-    free for the hand."""
+    """Two rails along the board's sides, from just before its near end to the fence (frame
+    origin on the table midway between them, at the rest's x), ``GUIDE_RISE`` above its top:
+    with a fence closer behind the far end, they keep a push from sliding or lifting the board
+    off its rig. Rails from the rest on, 1.2 cm high, let a push swing the overhanging near end
+    sideways and the board climb onto them (3 cm high too); along the whole board they cost
+    half the grasps of the tipped near end (15-31 of 1,024 generic grasps valid, 41-61 with
+    rails from the rest on).
+
+    Nothing stops a drag toward the robot: that moves the board's centre of mass further onto
+    the near side, where it stays resting on the rest and the fulcrum, level and ungraspable,
+    until the far end leaves the fulcrum 13 cm later. (A kerb just before the near end, as high
+    as the rails, left 2-4 of 1,024 generic grasps of the tipped board valid.)"""
     bx, bz = board_pose()
     top = bz + BOARD_HALF[2] + GUIDE_RISE
-    length = fence_x(GUIDED_FENCE_GAP) - rest_x()
+    start = bx - BOARD_HALF[0] - GUIDE_OVERHANG - rest_x()  # frame x of the rails' near ends
+    length = fence_x(GUIDED_FENCE_GAP) - rest_x() - start
     off = BOARD_HALF[1] + GUIDE_GAP + GUIDE_HALF_Y
-    rails = tuple(box((length / 2, GUIDE_HALF_Y, top / 2), pos=(length / 2, s * off, top / 2))
-                  for s in (-1.0, 1.0))
-    # A kerb just before the near end, below where the tipped end rises (11.5 cm), so that
-    # the board cannot be dragged toward the robot either.
-    near = bx - BOARD_HALF[0] - rest_x()
-    kerb = box((GUIDE_HALF_Y, off + GUIDE_HALF_Y, top / 2),
-               pos=(near - GUIDE_GAP - GUIDE_HALF_Y, 0.0, top / 2))
-    return Shape("guides", (*rails, kerb), mass=1.0, friction=0.8, rgba=(0.35, 0.35, 0.4, 1.0))
+    rails = tuple(box((length / 2, GUIDE_HALF_Y, top / 2),
+                      pos=(start + length / 2, s * off, top / 2)) for s in (-1.0, 1.0))
+    return Shape("guides", rails, mass=1.0, friction=0.8, rgba=(0.35, 0.35, 0.4, 1.0))
 
 
 def lever_rig(y: float, guided: bool = False) -> tuple[Slot, tuple[Placed, ...]]:
@@ -205,7 +220,9 @@ def lever_rig(y: float, guided: bool = False) -> tuple[Slot, tuple[Placed, ...]]
 
 class LeverEnv(MechanismEnv):
     name = "lever"
-    variants = ("box", "spoon", "dipper", "walnut")
+    # Not the walnut (20 g, 2.4 cm tall): no grasp of it lying on the table clears the table
+    # (the fingers reach 2.5 cm past the grasp point), so 0 of 1,024 generic grasps were valid.
+    variants = ("box", "spoon", "dipper")
     variant_role = "weight"
     description = "place a heavy object on the board's raised end so the other end lifts clear"
 

@@ -239,6 +239,49 @@ def test_lever_tipped_board_is_graspable(weight):
     assert (reached.sum(-1) >= 5).all(), reached.sum(-1)
 
 
+@pytest.mark.parametrize("weight", envs.variants("edge_lever"))
+def test_edge_lever_flat_weight_on_far_end_tips_the_guided_board(weight):
+    """edge_lever's flat weights lie on the board between its guides (not on them), and tip it
+    onto the stop far enough for the hand, also turned by 0.3 rad; the guides leave the lifted
+    near end graspable (15-31 of 1,024 generic grasps valid, against 35-70 for the unguided
+    board; 2-4 when a kerb stood before the near end)."""
+    states = []
+    for seed, turn in ((0, 0.0), (1, 0.3)):
+        problem = envs.make("edge_lever", weight, seed)
+        data, _ = _tipped(problem, turn=turn)
+        atoms = atoms_of(problem, data)
+        assert on(weight, "board") in atoms and on("board", "stop") in atoms, sorted(atoms)
+        assert _near_end_height(problem, data.qpos) > HAND_REACH
+        states.append(data.qpos.copy())
+    _, reached = _board_grasps(problem, np.stack(states))
+    assert (reached.sum(-1) >= 10).all(), reached.sum(-1)
+
+
+
+@pytest.mark.parametrize("pitch_deg", [10.0, 13.0, 16.0])
+def test_edge_lever_bare_board_lifted_against_the_fence_falls_back(pitch_deg):
+    """edge_lever's bare board tipped (near end up) and slid on until its far bottom edge meets
+    the fence, as a push can leave it, falls back onto the rest: the leaning fence cannot lock
+    it. (Not so in the lever environment: its fence stands 2.2 cm off, more than the board's
+    2 cm offset, and slid that far the bare board tips by itself.)"""
+    for seed in (0, 1):
+        problem = envs.make("edge_lever", None, seed)
+        qpos = problem.state.qpos.copy()
+        a, r = np.deg2rad(pitch_deg), lever_env.RIDGE_RADIUS
+        hx, _, hz = lever_env.BOARD_HALF
+        u, n = np.array([np.cos(a), 0.0, -np.sin(a)]), np.array([np.sin(a), 0.0, np.cos(a)])
+        fence_x = next(f for f in problem.scene.spec.fixtures if f.name == "stop").pos[0]
+        touch = np.array([lever_env.FULCRUM_X, 0.0, lever_env.FULCRUM_HEIGHT - r]) + r * n
+        along = (fence_x - 0.001 - touch[0]) / np.cos(a) - hx
+        adr = problem.scene.object_qpos_adr[problem.scene.object_index("board")]
+        centre = touch + along * u + hz * n
+        centre[1] = qpos[adr + 1]
+        qpos[adr:adr + 7] = [*centre, np.cos(a / 2), 0.0, np.sin(a / 2), 0.0]
+        data = simulate(problem, qpos, 2.0)
+        assert _near_end_height(problem, data.qpos) < HAND_REACH - 0.02, seed
+        assert on("board", "rest") in atoms_of(problem, data)
+
+
 # --------------------------------------------------------------------------- poke
 
 
