@@ -92,8 +92,10 @@ def test_the_search_over_six_mechanisms_finds_the_composition(name, problems, in
     assert mechanisms, "the composition is made of the induced mechanisms"
 
 
-# edge_lever is not solved yet (its weight's placement must tip the board, and the pushes, grasps
-# and placements before it rarely leave one that does; benchmarks/composition.py measures it).
+# edge_lever is solved with generic samplers but not yet with the learned ones: the lever
+# checkpoint never saw a flat weight (the lever environment's weights must be graspable from the
+# table), and its grasps and placements of the calculator miss; benchmarks/composition.py
+# measures it.
 SOLVED = ("hook_center_of_mass", "poke_slope_blocker")
 
 
