@@ -257,7 +257,6 @@ def test_edge_lever_flat_weight_on_far_end_tips_the_guided_board(weight):
     assert (reached.sum(-1) >= 10).all(), reached.sum(-1)
 
 
-
 @pytest.mark.parametrize("pitch_deg", [10.0, 13.0, 16.0])
 def test_edge_lever_bare_board_lifted_against_the_fence_falls_back(pitch_deg):
     """edge_lever's bare board tipped (near end up) and slid on until its far bottom edge meets
@@ -267,11 +266,12 @@ def test_edge_lever_bare_board_lifted_against_the_fence_falls_back(pitch_deg):
     for seed in (0, 1):
         problem = envs.make("edge_lever", None, seed)
         qpos = problem.state.qpos.copy()
-        a, r = np.deg2rad(pitch_deg), lever_env.RIDGE_RADIUS
+        a = np.deg2rad(pitch_deg)
         hx, _, hz = lever_env.BOARD_HALF
         u, n = np.array([np.cos(a), 0.0, -np.sin(a)]), np.array([np.sin(a), 0.0, np.cos(a)])
         fence_x = next(f for f in problem.scene.spec.fixtures if f.name == "stop").pos[0]
-        touch = np.array([lever_env.FULCRUM_X, 0.0, lever_env.FULCRUM_HEIGHT - r]) + r * n
+        cx, cz = lever_env._contact(-a)  # where the bottom face touches the pivot ridge
+        touch = np.array([cx, 0.0, cz])
         along = (fence_x - 0.001 - touch[0]) / np.cos(a) - hx
         adr = problem.scene.object_qpos_adr[problem.scene.object_index("board")]
         centre = touch + along * u + hz * n
