@@ -32,7 +32,10 @@ class Slot:
     ``xy`` and ``yaw`` are the canonical position and heading; the object rests with its lowest
     point ``clearance`` above ``support_z`` (or at ``z`` when given); ``tilt`` (roll, pitch) is
     applied before the yaw. ``jitter_xy`` ((dx, dy) bounds, m) and ``jitter_yaw`` (rad) default to
-    the config's; objects constrained by fixtures (inside a tunnel) narrow them.
+    the config's; objects constrained by fixtures (inside a tunnel) narrow them. ``edge_inset``
+    ((min, max), m) instead sets y after the yaw jitter: the centre of mass lies a uniform draw
+    of that far inside the table's +y edge, so the object overhangs the edge as far as its yaw
+    lets it (a flat object as a push over the edge leaves it).
     """
 
     name: str
@@ -45,6 +48,7 @@ class Slot:
     jitter_xy: tuple[float, float] | None = None
     jitter_yaw: float | None = None
     clearance: float = 0.0005
+    edge_inset: tuple[float, float] | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -157,6 +161,9 @@ class MechanismEnv(abc.ABC):
             quat = _quat(s.tilt[0], s.tilt[1], s.yaw + dyaw)
             z = s.z if s.z is not None else _rest_z(shape, quat, s.support_z, s.clearance)
             pos = np.array([s.xy[0] + dx, s.xy[1] + dy, z])
+            if s.edge_inset is not None:
+                com = Rotation.from_quat(quat[[1, 2, 3, 0]]).apply(shape.mass_properties[1])
+                pos[1] = config.table.y[1] - rng.uniform(*s.edge_inset) - com[1]
             placed.append(Placed(s.name, shape, tuple(pos), tuple(quat)))
             nominal[s.name] = (pos, quat)
             canonical[s.name] = (np.array(s.xy), s.yaw)

@@ -44,7 +44,11 @@ class EdgeLeverEnv(MechanismEnv):
         return dataclasses.replace(EnvConfig(), table=Table(y=(-0.5, EDGE_Y)))
 
     def layout(self, variant: str, config: EnvConfig) -> Layout:
-        board, rig = lever_rig(-0.16, guided=True)  # unguided, a push slides it off its rig
+        # Unguided, a push slides the board off its rig. The rig stands where the lever
+        # environment has it: the learned lever's contexts (the board's pose in the robot's
+        # frame) saw no other place, and with the rig at y = -0.16 its placements on the board
+        # kept 0-1 of 19-62 rollouts at seed 0 (8-10 of 122-192 at y = 0).
+        board, rig = lever_rig(0.0, guided=True)
         slots = (board, Slot(variant, variant, xy=(0.48, 0.31)))
         return Layout(slots, rig, frozenset({holding("board")}),
                       {"weight": variant, "board": "board"})

@@ -19,6 +19,13 @@ fence ends the creep within about 2 cm and keeps a weight from sliding off the f
 taller fulcrum with the far end landing on the table instead tips the board 22 degrees: the box
 then slid off.)
 
+The weights: a box, a spoon and a dipper lie on the table. The flat calculator and caliper, which
+no grasp takes from the table, start overhanging its edge, as a push over it leaves them (and
+as ``edge_lever`` hands them to the lever). The board lies free, without the rails
+(``guides``) it has in ``edge_lever``: between them, self-play reached the goal in 2 of 3
+calculator instances and no caliper one (0 of 6 spoon and dipper instances), against 3 and 2
+of 3 with the board free.
+
 The board is light (a balsa-like 40 g) so that even a 20 g walnut outweighs it on the far arm:
 20 g x ~9 cm = 1.8e-3 kg m against at most 40 g x 2.5 cm = 1.0e-3 kg m with the board's x
 jitter. (The walnut is no longer one of the weights: the hand cannot take it from the table.)
@@ -26,12 +33,15 @@ jitter. (The walnut is no longer one of the weights: the hand cannot take it fro
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from envs.base import EnvConfig, Layout, MechanismEnv, Slot
+from envs.edge import EDGE_Y
 from envs.objects import BOARD_HALF
 from mjx_tamp.geometry import Shape, box, capsule
-from mjx_tamp.sim import Placed
+from mjx_tamp.sim import Placed, Table
 from mjx_tamp.symbolic import holding
 
 FULCRUM_X = 0.58
@@ -218,16 +228,30 @@ def lever_rig(y: float, guided: bool = False) -> tuple[Slot, tuple[Placed, ...]]
     return board, fixtures
 
 
+FLAT_WEIGHTS = ("calculator", "caliper")
+FLAT_INSET = (0.01, 0.02)
+"""A flat weight's centre of mass lies this far inside the table's edge, at any yaw (pushes over
+the edge in ``edge_lever`` turned the calculator by 10-75 degrees)."""
+
+
 class LeverEnv(MechanismEnv):
     name = "lever"
     # Not the walnut (20 g, 2.4 cm tall): no grasp of it lying on the table clears the table
     # (the fingers reach 2.5 cm past the grasp point), so 0 of 1,024 generic grasps were valid.
-    variants = ("box", "spoon", "dipper")
+    variants = ("box", "spoon", "dipper", *FLAT_WEIGHTS)
     variant_role = "weight"
     description = "place a heavy object on the board's raised end so the other end lifts clear"
 
+    @classmethod
+    def default_config(cls) -> EnvConfig:
+        return dataclasses.replace(EnvConfig(), table=Table(y=(-0.5, EDGE_Y)))
+
     def layout(self, variant: str, config: EnvConfig) -> Layout:
         board, fixtures = lever_rig(0.0)
-        slots = (board, Slot(variant, variant, xy=(0.4, -0.3)))
-        return Layout(slots, fixtures, frozenset({holding("board")}),
+        if variant in FLAT_WEIGHTS:
+            weight = Slot(variant, variant, xy=(0.45, EDGE_Y), jitter_xy=(0.06, 0.0),
+                          jitter_yaw=float(np.pi), edge_inset=FLAT_INSET)
+        else:
+            weight = Slot(variant, variant, xy=(0.4, -0.3))
+        return Layout((board, weight), fixtures, frozenset({holding("board")}),
                       {"board": "board", "weight": variant, "fulcrum": "fulcrum"})

@@ -21,7 +21,10 @@ from mjx_tamp.symbolic import (
 )
 
 BASIS = basis_schemas()
-CONFIG = PlannerConfig(particles=32, budget=8000, backend="mujoco", seed=0)
+# poke_slope_blocker at seed 0 needs 10,253 rolled-out samples (247 skeleton tries) since the
+# lever checkpoint learned flat weights: its skeletons that use the stick as a lever's weight
+# on the cube take more of the budget (5,311 with the previous lever checkpoint).
+CONFIG = PlannerConfig(particles=32, budget=12_000, backend="mujoco", seed=0)
 
 # The composition each task needs, as its basis steps (schema and arguments).
 EXPECTED = {
@@ -92,11 +95,7 @@ def test_the_search_over_six_mechanisms_finds_the_composition(name, problems, in
     assert mechanisms, "the composition is made of the induced mechanisms"
 
 
-# edge_lever is solved with generic samplers but not yet with the learned ones: the lever
-# checkpoint never saw a flat weight (the lever environment's weights must be graspable from the
-# table), and its grasps and placements of the calculator miss; benchmarks/composition.py
-# measures it.
-SOLVED = ("hook_center_of_mass", "poke_slope_blocker")
+SOLVED = envs.COMPOSITES
 
 
 @pytest.mark.slow

@@ -26,6 +26,7 @@ from envs import lever as lever_env
 from envs import poke as poke_env
 from envs import slope_blocker as slope_env
 from envs.base import Problem
+from envs.edge import EDGE_Y
 from mjx_tamp.errors import ConfigError, UnknownNameError
 from mjx_tamp.robot import panda
 from mjx_tamp.sim import State
@@ -237,6 +238,38 @@ def test_lever_tipped_board_is_graspable(weight):
     valid, reached = _board_grasps(problems[0], qpos)  # one scene: same bodies, other states
     assert (valid.sum(-1) >= 5).all(), valid.sum(-1)
     assert (reached.sum(-1) >= 5).all(), reached.sum(-1)
+
+
+@pytest.mark.parametrize("weight", lever_env.FLAT_WEIGHTS)
+def test_lever_flat_weights_start_over_the_edge_at_rest_and_graspable_only_there(weight):
+    """The lever's flat weights start at any yaw, their centre of mass 1-2 cm inside the table's
+    edge: they stay put for 2 s, and G finds grasps of them there but none with them moved
+    10 cm in."""
+    import jax
+
+    from mjx_tamp.samplers.grasp import grasp_object
+
+    problems = [envs.make("lever", weight, seed) for seed in SEEDS]
+    over, inward = [], []
+    for problem in problems:
+        qpos = problem.state.qpos.copy()
+        pos, r = pose_of(problem, qpos, weight)
+        shape = problem.scene.shape(weight)
+        assert 0.009 < EDGE_Y - (pos + r.apply(shape.mass_properties[1]))[1] < 0.021
+        assert (r.apply(shape.mesh.vertices) + pos)[:, 1].max() - EDGE_Y > 0.02
+        # (the edge contact chatters: speeds up to 4 cm/s, displacements under 0.2 mm)
+        end, r_end = pose_of(problem, simulate(problem, qpos.copy(), 2.0).qpos, weight)
+        assert np.abs(end - pos).max() < 0.002
+        assert (r_end * r.inv()).magnitude() < np.deg2rad(2.0)
+        over.append(qpos)
+        moved = qpos.copy()
+        set_pose(problem, moved, weight, pos - [0.0, 0.1, 0.0], r)
+        inward.append(moved)
+    qpos = np.stack(over + inward)
+    states = State(qpos, np.zeros((len(qpos), problems[0].scene.nv)))
+    valid = np.asarray(grasp_object(jax.random.PRNGKey(0), problems[0].scene, weight, states,
+                                    1024).valid).sum(-1)
+    assert (valid[:len(over)] > 0).all() and (valid[len(over):] == 0).all(), valid
 
 
 @pytest.mark.parametrize("weight", envs.variants("edge_lever"))
@@ -547,7 +580,13 @@ def test_randomisation_within_bounds(name, variant):
             jyaw = problem.config.jitter_yaw if slot.jitter_yaw is None else slot.jitter_yaw
             pos, quat = problem.nominal[slot.name]
             xy, yaw = problem.canonical[slot.name]
-            assert abs(pos[0] - xy[0]) <= jx + 1e-12 and abs(pos[1] - xy[1]) <= jy + 1e-12
+            assert abs(pos[0] - xy[0]) <= jx + 1e-12
+            if slot.edge_inset is None:
+                assert abs(pos[1] - xy[1]) <= jy + 1e-12
+            else:  # y from the centre of mass's distance inside the table's edge
+                com = rot(quat).apply(problem.scene.shape(slot.name).mass_properties[1])
+                inset = problem.config.table.y[1] - pos[1] - com[1]
+                assert slot.edge_inset[0] - 1e-9 <= inset <= slot.edge_inset[1] + 1e-9
             dyaw = (_yaw(quat) - yaw + np.pi) % (2 * np.pi) - np.pi
             assert abs(dyaw) <= jyaw + 1e-9, (slot.name, dyaw)
             # settling moved nothing far: the initial state is the nominal one, at rest
