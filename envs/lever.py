@@ -23,8 +23,8 @@ The weights: a box, a spoon and a dipper lie on the table. The flat calculator a
 no grasp takes from the table, start overhanging its edge, as a push over it leaves them (and
 as ``edge_lever`` hands them to the lever). The board lies free, without the rails
 (``guides``) it has in ``edge_lever``: between them, self-play reached the goal in 2 of 3
-calculator instances and no caliper one (0 of 6 spoon and dipper instances), against 3 and 2
-of 3 with the board free.
+calculator instances and no caliper one (with rails for every weight, 0 of the 4 spoon and
+dipper instances tried), against 3 and 2 of 3 with the board free.
 
 The board is light (a balsa-like 40 g) so that even a 20 g walnut outweighs it on the far arm:
 20 g x ~9 cm = 1.8e-3 kg m against at most 40 g x 2.5 cm = 1.0e-3 kg m with the board's x

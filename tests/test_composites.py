@@ -21,9 +21,9 @@ from mjx_tamp.symbolic import (
 )
 
 BASIS = basis_schemas()
-# poke_slope_blocker at seed 0 needs 10,253 rolled-out samples (247 skeleton tries) since the
-# lever checkpoint learned flat weights: its skeletons that use the stick as a lever's weight
-# on the cube take more of the budget (5,311 with the previous lever checkpoint).
+# poke_slope_blocker at seed 0 needs 10,253 rolled-out samples (247 skeleton tries) with the
+# lever checkpoint that learned flat weights, 5,311 with the one before (the search also tries
+# the stick as a lever's weight on the cube; how the checkpoint shifts the rest is not known).
 CONFIG = PlannerConfig(particles=32, budget=12_000, backend="mujoco", seed=0)
 
 # The composition each task needs, as its basis steps (schema and arguments).
