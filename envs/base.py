@@ -104,9 +104,13 @@ def _quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
     return np.array([w, x, y, z])
 
 
-def _rest_z(shape: Shape, quat: np.ndarray, support_z: float, clearance: float) -> float:
+def _rotation(quat: np.ndarray) -> Rotation:
     w, x, y, z = quat
-    verts = Rotation.from_quat([x, y, z, w]).apply(shape.mesh.vertices)
+    return Rotation.from_quat([x, y, z, w])
+
+
+def _rest_z(shape: Shape, quat: np.ndarray, support_z: float, clearance: float) -> float:
+    verts = _rotation(quat).apply(shape.mesh.vertices)
     return support_z - verts[:, 2].min() + clearance
 
 
@@ -162,7 +166,7 @@ class MechanismEnv(abc.ABC):
             z = s.z if s.z is not None else _rest_z(shape, quat, s.support_z, s.clearance)
             pos = np.array([s.xy[0] + dx, s.xy[1] + dy, z])
             if s.edge_inset is not None:
-                com = Rotation.from_quat(quat[[1, 2, 3, 0]]).apply(shape.mass_properties[1])
+                com = _rotation(quat).apply(shape.mass_properties[1])
                 pos[1] = config.table.y[1] - rng.uniform(*s.edge_inset) - com[1]
             placed.append(Placed(s.name, shape, tuple(pos), tuple(quat)))
             nominal[s.name] = (pos, quat)

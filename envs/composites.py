@@ -18,16 +18,14 @@ paired with the one mechanism that needs no tool.)
 
 from __future__ import annotations
 
-import dataclasses
-
 from envs.base import EnvConfig, Layout, MechanismEnv, Slot
 from envs.center_of_mass import BLOCK_HALF, pillar
-from envs.edge import EDGE_Y
+from envs.edge import edge_config
 from envs.hook import TARGET_X
 from envs.lever import lever_rig
 from envs.poke import TUNNEL_XY, tunnel_with_target
 from envs.slope_blocker import slope_at
-from mjx_tamp.sim import Placed, Table
+from mjx_tamp.sim import Placed
 from mjx_tamp.symbolic import hand_empty, holding, on
 
 
@@ -41,7 +39,7 @@ class EdgeLeverEnv(MechanismEnv):
 
     @classmethod
     def default_config(cls) -> EnvConfig:
-        return dataclasses.replace(EnvConfig(), table=Table(y=(-0.5, EDGE_Y)))
+        return edge_config()
 
     def layout(self, variant: str, config: EnvConfig) -> Layout:
         # Unguided, a push slides the board off its rig. The rig stands where the lever

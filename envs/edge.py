@@ -11,6 +11,11 @@ from mjx_tamp.symbolic import holding
 EDGE_Y = 0.42  # the table's +y edge, within the arm's reach
 
 
+def edge_config() -> EnvConfig:
+    """The default config with the table's +y edge at ``EDGE_Y``, within the arm's reach."""
+    return dataclasses.replace(EnvConfig(), table=Table(y=(-0.5, EDGE_Y)))
+
+
 class EdgeEnv(MechanismEnv):
     name = "edge"
     variants = ("plate", "calculator", "caliper", "document")
@@ -19,7 +24,7 @@ class EdgeEnv(MechanismEnv):
 
     @classmethod
     def default_config(cls) -> EnvConfig:
-        return dataclasses.replace(EnvConfig(), table=Table(y=(-0.5, EDGE_Y)))
+        return edge_config()
 
     def layout(self, variant: str, config: EnvConfig) -> Layout:
         slots = (Slot(variant, variant, xy=(0.5, 0.22)),)

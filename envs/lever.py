@@ -33,15 +33,13 @@ jitter. (The walnut is no longer one of the weights: the hand cannot take it fro
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 from envs.base import EnvConfig, Layout, MechanismEnv, Slot
-from envs.edge import EDGE_Y
+from envs.edge import EDGE_Y, edge_config
 from envs.objects import BOARD_HALF
 from mjx_tamp.geometry import Shape, box, capsule
-from mjx_tamp.sim import Placed, Table
+from mjx_tamp.sim import Placed
 from mjx_tamp.symbolic import holding
 
 FULCRUM_X = 0.58
@@ -244,7 +242,7 @@ class LeverEnv(MechanismEnv):
 
     @classmethod
     def default_config(cls) -> EnvConfig:
-        return dataclasses.replace(EnvConfig(), table=Table(y=(-0.5, EDGE_Y)))
+        return edge_config()
 
     def layout(self, variant: str, config: EnvConfig) -> Layout:
         board, fixtures = lever_rig(0.0)
