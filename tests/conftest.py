@@ -8,7 +8,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import jax  # noqa: E402
 
-jax.config.update("jax_compilation_cache_dir",
-                  os.environ.get("MJX_TAMP_JAX_CACHE",
-                                 os.path.expanduser("~/.cache/mjx_tamp/jax")))
+from mjx_tamp.sim.cache import cache_dir  # noqa: E402
+
+if (_cache := cache_dir()) is not None:
+    jax.config.update("jax_compilation_cache_dir", str(_cache))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)

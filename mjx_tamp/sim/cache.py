@@ -2,14 +2,20 @@
 
 Compiling one MJX rollout costs seconds to tens of seconds on a CPU; the cache keeps the compiled
 executables on disk so the next process reuses them. The directory is ``$MJX_TAMP_JAX_CACHE``
-when set (``off`` disables the cache), else ``$XDG_CACHE_HOME/mjx_tamp/jax`` (``~/.cache/...``).
+when set (``off`` disables the cache), else ``$XDG_CACHE_HOME/mjx_tamp/jax`` (``~/.cache/...``),
+in a subdirectory per host CPU: JAX's cache key leaves out the CPU's features, and a home
+directory carried to another machine loaded executables compiled for instructions its CPU lacks
+(XLA warns that they may raise SIGILL).
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
+import hashlib
 import logging
 import os
+import platform
 from pathlib import Path
 
 ENV_VAR = "MJX_TAMP_JAX_CACHE"
@@ -23,9 +29,22 @@ def cache_dir() -> Path | None:
     if v is not None and v.strip().lower() in ("", "0", "off", "none", "false"):
         return None
     if v:
-        return Path(v).expanduser()
+        return Path(v).expanduser() / host_tag()
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "mjx_tamp" / "jax"
+    return Path(base) / "mjx_tamp" / "jax" / host_tag()
+
+
+@functools.cache
+def host_tag() -> str:
+    """A name for this machine's CPU: its architecture and a hash of its feature flags."""
+    flags = ""
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith(("flags", "Features")):
+                flags = " ".join(sorted(line.split(":", 1)[1].split()))
+                break
+    flags = flags or platform.processor()
+    return f"{platform.machine()}-{hashlib.sha1(flags.encode()).hexdigest()[:10]}"
 
 
 def enable_compilation_cache() -> Path | None:
@@ -61,4 +80,4 @@ def not_written():
         jax.config.update("jax_persistent_cache_min_compile_time_secs", old)
 
 
-__all__ = ["ENV_VAR", "cache_dir", "enable_compilation_cache", "not_written"]
+__all__ = ["ENV_VAR", "cache_dir", "enable_compilation_cache", "host_tag", "not_written"]
