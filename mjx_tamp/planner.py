@@ -406,7 +406,11 @@ class Planner:
             return PlanResult(True, None, "solved", names, out[0], out[1], [stats], [names],
                               counter.as_dict(), rolled, time.perf_counter() - t0, out[2])
         failure = why or Failure.EXHAUSTED
-        return PlanResult(False, failure, failure.value, [], [], None, [stats], [names],
+        msg = failure.value if why or not rolled else "no particle survived every operator"
+        if stats:
+            msg += f" (operator {stats[-1].op}: {stats[-1].survived} of {stats[-1].rolled_out}" \
+                   " rolled out survived)"
+        return PlanResult(False, failure, msg, [], [], None, [stats], [names],
                           counter.as_dict(), rolled, time.perf_counter() - t0)
 
     def _continuous(self, key, init, atoms0, goal, steps, counter, stats, rolled, t0, progress):
@@ -500,8 +504,10 @@ class Planner:
                 winners = {sid for j in range(len(records))
                            for sid in self._lineage(history, j)}
                 return (steps_, end, sorted(winners)), rolled, None
-            rng = np.random.default_rng(cfg.seed + k + rolled)
-            choice = rng.integers(0, len(records), n)
+            # from this try's key alone: seeded by the solve's running sample count, the
+            # resampling of one skeleton shifted with every sample spent on the others
+            key, sub = jax.random.split(key)
+            choice = np.asarray(jax.random.randint(sub, (n,), 0, len(records)))
             states = State(np.stack([surv_states[c][0] for c in choice]),
                            np.stack([surv_states[c][1] for c in choice]))
             atoms = [surv_atoms[c] for c in choice]

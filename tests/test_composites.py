@@ -21,10 +21,9 @@ from mjx_tamp.symbolic import (
 )
 
 BASIS = basis_schemas()
-# poke_slope_blocker at seed 0 needs 10,253 rolled-out samples (247 skeleton tries) with the
-# lever checkpoint that learned flat weights, 5,311 with the one before (the search also tries
-# the stick as a lever's weight on the cube; how the checkpoint shifts the rest is not known).
-CONFIG = PlannerConfig(particles=32, budget=12_000, backend="mujoco", seed=0)
+# At seed 0 the learned solves take 4,470 rolled-out samples (poke_slope_blocker, 103 skeleton
+# tries), 3,358 (edge_lever, 22) and 214 (hook_center_of_mass, 3).
+CONFIG = PlannerConfig(particles=32, budget=8_000, backend="mujoco", seed=0)
 
 # The composition each task needs, as its basis steps (schema and arguments).
 EXPECTED = {

@@ -83,6 +83,25 @@ def test_a_fixed_pool_retries_its_skeletons_and_a_growing_one_adds_more():
     assert len(set(tried[True])) >= 2, tried[True]
 
 
+def test_a_skeletons_search_does_not_depend_on_samples_spent_before_it():
+    # the same try of the same skeleton, once first and once after 1,000 samples spent on
+    # others: a plan that depends on the others' spending makes unrelated skeletons (and any
+    # change to their samplers) shift each other's outcome
+    from mjx_tamp.symbolic import basis_schemas, ground_op
+
+    problem = envs.make("slope_blocker", None, 0)
+    macro = reference_macro("slope_blocker")
+    r = problem.roles
+    op = ground_op(macro.to_schema(basis_schemas()), (r["blocker"], r["object"], r["slope"]))
+    planner = Planner(problem.scene, CONFIG)
+    runs = [planner.solve_skeleton(problem.state, problem.goal, [op], [macro], attempt=0,
+                                   budget=b) for b in (CONFIG.budget, CONFIG.budget - 1000)]
+    assert all(run.success for run in runs), [run.message for run in runs]
+    assert runs[0].rolled_out == runs[1].rolled_out
+    assert [s.values for s in runs[0].steps] == [s.values for s in runs[1].steps]
+    assert runs[0].accounting[0][0].survived > 1  # so the resampling had a choice to make
+
+
 def test_bad_input_is_refused():
     with pytest.raises(ConfigError, match="particles"):
         PlannerConfig(particles=0)
