@@ -35,9 +35,10 @@ demo: sysdeps $(STAMP)
 # whichever MJX module came after most of the suite. A larger stack, in case it is recursion.
 MJX_TESTS = tests/test_rollout.py tests/test_backend_agreement.py tests/test_sim_agreement.py
 
+# --durations: CI's log says which tests take its time (the run is near its 25-minute aim)
 test: sysdeps $(STAMP)
-	ulimit -s 65536 2>/dev/null || true; $(PY) -m pytest -q $(MJX_TESTS) && \
-	$(PY) -m pytest -q $(addprefix --ignore=,$(MJX_TESTS))
+	ulimit -s 65536 2>/dev/null || true; $(PY) -m pytest -q --durations=8 $(MJX_TESTS) && \
+	$(PY) -m pytest -q --durations=15 $(addprefix --ignore=,$(MJX_TESTS))
 
 lint: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[dev]"
