@@ -216,6 +216,10 @@ def _distinct(gen, init: frozenset[Atom], macros: Mapping[str, Macro],
             yield skel
 
 
+def _survival(st: OpStats) -> str:
+    return f"operator {st.op}: {st.survived} of {st.rolled_out} rolled out survived"
+
+
 def left_graspable(op: GroundOp, nxt: GroundOp) -> tuple[str, ...]:
     """The objects ``op`` must leave graspable, checked in its rolled-out end states: the
     target of a push (its effect graspable(target) is a claim: the flat object overhangs the
@@ -378,8 +382,7 @@ class Planner:
         msg = failure.value
         if tried and accounting and accounting[-1]:
             last = accounting[-1][-1]
-            msg += f" (last: skeleton {len(tried)}, operator {last.op}: {last.survived} of " \
-                   f"{last.rolled_out} rolled out survived)"
+            msg += f" (last: skeleton {len(tried)}, {_survival(last)})"
         return PlanResult(False, failure, msg, [], [], None, accounting, tried,
                           counter.as_dict(), rolled, time.perf_counter() - t0)
 
@@ -408,8 +411,7 @@ class Planner:
         failure = why or Failure.EXHAUSTED
         msg = failure.value if why or not rolled else "no particle survived every operator"
         if stats:
-            msg += f" (operator {stats[-1].op}: {stats[-1].survived} of {stats[-1].rolled_out}" \
-                   " rolled out survived)"
+            msg += f" ({_survival(stats[-1])})"
         return PlanResult(False, failure, msg, [], [], None, [stats], [names],
                           counter.as_dict(), rolled, time.perf_counter() - t0)
 

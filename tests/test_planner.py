@@ -13,7 +13,7 @@ from mjx_tamp.errors import ConfigError, PlanningError
 from mjx_tamp.planner import Failure, Planner, PlannerConfig
 from mjx_tamp.playback import replay_plan, stands_without_the_arm, without_the_arm
 from mjx_tamp.sim.state import State
-from mjx_tamp.symbolic import abstract, hand_empty, on
+from mjx_tamp.symbolic import abstract, basis_schemas, ground_op, hand_empty, on
 
 CONFIG = PlannerConfig(particles=32, candidates=8, rounds=6, budget=4000, backend="mujoco",
                        max_skeletons=6, seed=0)
@@ -87,8 +87,6 @@ def test_a_skeletons_search_does_not_depend_on_samples_spent_before_it():
     # the same try of the same skeleton, once first and once after 1,000 samples spent on
     # others: a plan that depends on the others' spending makes unrelated skeletons (and any
     # change to their samplers) shift each other's outcome
-    from mjx_tamp.symbolic import basis_schemas, ground_op
-
     problem = envs.make("slope_blocker", None, 0)
     macro = reference_macro("slope_blocker")
     r = problem.roles
