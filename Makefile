@@ -30,19 +30,25 @@ venv: $(STAMP)
 demo: sysdeps $(STAMP)
 	$(VENV)/bin/mjx-tamp demo --out out
 
-# The MJX modules run first, in a process of their own: late in one long process, XLA's compile
-# (or serialisation) of the big MJX rollout segfaulted, three times in cold-cache runs, in
-# whichever MJX module came after most of the suite. A larger stack, in case it is recursion.
-MJX_TESTS = tests/test_rollout.py tests/test_backend_agreement.py tests/test_sim_agreement.py
-
-# --durations: CI's log says which tests take its time (the run is near its 25-minute aim)
+# The MJX modules run in a process of their own: late in one long process, XLA's compile (or
+# serialisation) of the big MJX rollout segfaulted, three times in cold-cache runs, in whichever
+# MJX module came after most of the suite. A larger stack, in case it is recursion. The two
+# processes run side by side (one is mostly XLA compiles, the other rollouts and host-side
+# checks) with a compile cache each, since JAX writes cache entries in place; the MJX log is
+# printed when both are done. --durations: the log says which tests take CI's time.
 test: sysdeps $(STAMP)
-	ulimit -s 65536 2>/dev/null || true; $(PY) -m pytest -q --durations=8 $(MJX_TESTS) && \
-	$(PY) -m pytest -q --durations=15 $(addprefix --ignore=,$(MJX_TESTS))
+	@ulimit -s 65536 2>/dev/null || true; \
+	MJX_TAMP_TEST_CACHE_PART=mjx $(PY) -m pytest -q --durations=8 $(MJX_TESTS) \
+		> .mjx-tests.log 2>&1 & mjx=$$!; \
+	$(PY) -m pytest -q --durations=15 $(addprefix --ignore=,$(MJX_TESTS)); rest=$$?; \
+	wait $$mjx; mjx_rc=$$?; \
+	echo "---- the MJX modules (run beside the above; log: .mjx-tests.log) ----"; \
+	cat .mjx-tests.log; \
+	test $$rest -eq 0 && test $$mjx_rc -eq 0
 
 lint: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[dev]"
 	$(VENV)/bin/ruff check mjx_tamp envs learn tests benchmarks
 
 clean:
-	rm -rf $(VENV) out .pytest_cache
+	rm -rf $(VENV) out .pytest_cache .mjx-tests.log

@@ -10,6 +10,9 @@ import jax  # noqa: E402
 
 from mjx_tamp.sim.cache import cache_dir  # noqa: E402
 
+# `make test` runs the MJX modules in a second process beside the rest, each with its own
+# directory: JAX writes cache entries in place, and the other process could read one half written
 if (_cache := cache_dir()) is not None:
+    _cache = _cache / os.environ.get("MJX_TAMP_TEST_CACHE_PART", "")
     jax.config.update("jax_compilation_cache_dir", str(_cache))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
