@@ -36,6 +36,8 @@ demo: sysdeps $(STAMP)
 # processes run side by side (one is mostly XLA compiles, the other rollouts and host-side
 # checks) with a compile cache each, since JAX writes cache entries in place; the MJX log is
 # printed when both are done. --durations: the log says which tests take CI's time.
+MJX_TESTS = tests/test_rollout.py tests/test_backend_agreement.py tests/test_sim_agreement.py
+
 test: sysdeps $(STAMP)
 	@ulimit -s 65536 2>/dev/null || true; \
 	MJX_TAMP_TEST_CACHE_PART=mjx $(PY) -m pytest -q --durations=8 $(MJX_TESTS) \
