@@ -10,6 +10,7 @@ import argparse
 import json
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 from mjx_tamp.errors import MjxTampError
@@ -116,6 +117,42 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+def _cmd_probe(args: argparse.Namespace) -> int:
+    import envs
+    from mjx_tamp.planner import Planner, PlannerConfig
+    from mjx_tamp.probe import parse_steps, probe_steps, render_probe
+
+    if args.show < 0:
+        raise MjxTampError(f"--show must be a non-negative integer, got {args.show}")
+    problem = envs.make(args.env, args.obj, args.seed)
+    steps = parse_steps(args.steps, problem.scene)
+    config = PlannerConfig(particles=args.particles, candidates=args.draw,
+                           backend=args.backend, seed=args.seed)
+    planner = Planner(problem.scene, config)
+    out = Path(args.out or Path("out") / f"probe_{args.env}_{problem.variant}_s{args.seed}")
+    print(f"probing {args.env} (object {problem.variant}, seed {args.seed}): "
+          f"{' -> '.join(map(str, steps))}")
+    probes = probe_steps(planner, problem.state, steps, args.seed, args.rollouts)
+    for pr in probes:
+        st = pr.stats
+        print(f"  {pr.op}: {st['drawn']} drawn, {st['sampler_rejected']} invalid, "
+              f"{st['ik_rejected']} no IK, {st['path_rejected']} path blocked, "
+              f"{len(pr.outcomes)} rolled out, {pr.survived} survived")
+        for outcome, count in sorted(Counter(pr.outcomes).items(), key=lambda kv: -kv[1]):
+            print(f"    {count:4d}  {outcome}")
+    out.mkdir(parents=True, exist_ok=True)
+    record = {"env": args.env, "obj": problem.variant, "seed": args.seed,
+              "steps": [str(s) for s in steps], "config": {
+                  "particles": args.particles, "draw": args.draw, "rollouts": args.rollouts},
+              "probes": [pr.to_json() for pr in probes]}
+    (out / "probe.json").write_text(json.dumps(record, indent=1))
+    png = render_probe(planner, probes[-1], out / "probe.png", args.show) if args.show else None
+    print(f"wrote {out / 'probe.json'}" + (f", {png} (the last step's first {args.show} "
+                                           f"rollouts)" if png else ""))
+    done = len(probes) == len(steps) and probes[-1].survived > 0
+    return 0 if done else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mjx-tamp", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -148,6 +185,23 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--budget", type=int, default=20_000, help="rolled-out samples")
     s.add_argument("--out", default=None)
     s.set_defaults(func=_cmd_solve)
+    pr = sub.add_parser("probe", help="roll out the candidates of given basis steps and say "
+                                      "why each failed (JSON and a film strip)")
+    pr.add_argument("env")
+    pr.add_argument("--steps", required=True,
+                    help="ground basis steps, e.g. 'grasp(spoon) move-with-contact(spoon, "
+                         "target, table)'; operators: grasp(o), place(o, s), "
+                         "move-with-contact(tool, target, s), push(target, s)")
+    pr.add_argument("--obj", default=None)
+    pr.add_argument("--seed", type=int, default=0)
+    pr.add_argument("--particles", type=int, default=32)
+    pr.add_argument("--draw", type=int, default=64, help="candidates drawn per particle")
+    pr.add_argument("--rollouts", type=int, default=64, help="rolled out per step, at most")
+    pr.add_argument("--show", type=int, default=6,
+                    help="the last step's rollouts filmed (0: no PNG)")
+    pr.add_argument("--backend", choices=("auto", "mjx", "mujoco"), default="auto")
+    pr.add_argument("--out", default=None)
+    pr.set_defaults(func=_cmd_probe)
     lrn = sub.add_parser("learn", help="demonstration -> mechanism -> self-play -> samplers")
     lrn.add_argument("mechanism")
     lrn.add_argument("rest", nargs=argparse.REMAINDER, help="options of python -m learn.train")

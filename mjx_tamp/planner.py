@@ -220,40 +220,56 @@ def _survival(st: OpStats) -> str:
     return f"operator {st.op}: {st.survived} of {st.rolled_out} rolled out survived"
 
 
-def left_graspable(op: GroundOp, nxt: GroundOp) -> tuple[str, ...]:
+def left_graspable(op: GroundOp, nxt: GroundOp | None) -> tuple[str, ...]:
     """The objects ``op`` must leave graspable, checked in its rolled-out end states: the
     target of a push (its effect graspable(target) is a claim: the flat object overhangs the
     edge, the cube is out of the tunnel; unchecked, the particles filled with pokes that moved
     the cube 7 cm inside the tunnel), and what ``nxt`` grasps if ``op`` acted on it (the board
-    the weight was placed on must be tipped; the tool put down must be within a grasp)."""
+    the weight was placed on must be tipped; the tool put down must be within a grasp). With
+    no ``nxt``, only the push's own claim."""
     out = []
     if op.schema.kind is OpKind.MOVE_WITH_CONTACT:
         out += [a.args[0] for a in op.add if a.pred is Pred.GRASPABLE]
-    if nxt.schema.kind is OpKind.GRASP and nxt.args[0] in op.args:
+    if nxt is not None and nxt.schema.kind is OpKind.GRASP and nxt.args[0] in op.args:
         out.append(nxt.args[0])
     return tuple(dict.fromkeys(out))
 
 
-def _effects_hold(op: GroundOp, before: frozenset[Atom], after: frozenset[Atom],
-                  q_before: np.ndarray, end: State, scene: Scene) -> bool:
-    """Whether a rolled-out sample shows ``op``'s effects: its add effects hold, nothing leans
-    on the empty hand, what the hand holds is what ``op`` says, a pushed target moved, and a
-    hand-empty end stands by itself once the arm is gone (the last test simulates, so last)."""
+def effects_failure(op: GroundOp, before: frozenset[Atom], after: frozenset[Atom],
+                    q_before: np.ndarray, end: State, scene: Scene) -> str | None:
+    """Why a rolled-out sample does not show ``op``'s effects (None when it does): an add
+    effect missing, an object leaning on the empty hand, the hand holding other than ``op``
+    says, a pushed target that did not move, or a hand-empty end that does not stand by itself
+    once the arm is gone (the last test simulates, so last)."""
     q_after = end.qpos
     now = symbolic_state(after)
-    if not op.add - planning_atoms(op.add) <= now or leaning_on_hand(after, scene.object_names):
-        return False
+    missing = op.add - planning_atoms(op.add) - now
+    if missing:
+        return "missing " + " ".join(sorted(str(a) for a in missing))
+    leaning = leaning_on_hand(after, scene.object_names)
+    if leaning:
+        return "leaning on the hand: " + " ".join(leaning)
     expected = op.apply(symbolic_state(before))
     grip = (Pred.HOLDING, Pred.HAND_EMPTY)
-    if {a for a in expected if a.pred in grip} != {a for a in now if a.pred in grip}:
-        return False
+    want = {a for a in expected if a.pred in grip}
+    got = {a for a in now if a.pred in grip}
+    if want != got:
+        return (f"hand: {' '.join(sorted(map(str, got))) or 'nothing'} instead of "
+                f"{' '.join(sorted(map(str, want)))}")
     if op.schema.kind is OpKind.MOVE_WITH_CONTACT:
         target = op.binding["?target"]
         p0, _ = scene.object_pose(q_before, target)
         p1, _ = scene.object_pose(q_after, target)
         if np.linalg.norm(p1 - p0) < MOVED:
-            return False
-    return stands_without_the_arm(scene, end, after)
+            return f"{target} moved less than {MOVED * 100:.0f} cm"
+    if not stands_without_the_arm(scene, end, after):
+        return "does not stand once the arm is gone"
+    return None
+
+
+def _effects_hold(op: GroundOp, before: frozenset[Atom], after: frozenset[Atom],
+                  q_before: np.ndarray, end: State, scene: Scene) -> bool:
+    return effects_failure(op, before, after, q_before, end, scene) is None
 
 
 class Planner:

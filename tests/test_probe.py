@@ -1,0 +1,54 @@
+"""mjx-tamp probe: every rolled-out candidate of the probed steps gets an outcome."""
+
+import json
+
+import pytest
+from PIL import Image
+
+from mjx_tamp.cli import main
+
+SMALL = ["--particles", "8", "--draw", "32", "--rollouts", "8", "--backend", "mujoco"]
+
+
+def _record(out):
+    return json.loads((out / "probe.json").read_text())
+
+
+def test_probe_counts_every_rollout_and_films_them(tmp_path, capsys):
+    out = tmp_path / "stick"
+    assert main(["probe", "poke", "--steps", "grasp(wooden_stick)", "--show", "2",
+                 "--out", str(out), *SMALL]) == 0
+    step = _record(out)["probes"][0]
+    assert step["op"] == "grasp(wooden_stick)" and step["object"] == "wooden_stick"
+    assert 0 < step["rolled_out"] <= 8
+    assert step["rolled_out"] == len(step["samples"]) == sum(step["outcomes"].values())
+    assert step["survived"] == step["outcomes"].get("survived", 0) >= 1
+    assert step["drawn"] == 8 * 32
+    # a kept grasp lifts the stick; each sample keeps its grasp pose (7 numbers)
+    assert all(len(s["values"]["grasp"]) == 7 for s in step["samples"])
+    assert any(s["moved_m"] > 0.05 for s in step["samples"] if s["outcome"] == "survived")
+    assert Image.open(out / "probe.png").size == (6 * 240, 2 * 180)
+    assert "survived" in capsys.readouterr().out
+
+
+def test_probe_of_a_step_nothing_passes_says_so(tmp_path):
+    """The cube in the tunnel has no grasp the fingers fit (an environment fact): nothing is
+    rolled out, the exit code says the steps did not go through, the JSON says where."""
+    out = tmp_path / "cube"
+    assert main(["probe", "poke", "--steps", "grasp(target)", "--show", "0", "--out", str(out),
+                 *SMALL]) == 1
+    step = _record(out)["probes"][0]
+    assert step["rolled_out"] == 0 and step["survived"] == 0
+    assert not (out / "probe.png").exists()
+
+
+@pytest.mark.parametrize("steps, message", [
+    ("grab(wooden_stick)", "unknown basis operator 'grab'; allowed: grasp, move-with-contact"),
+    ("grasp(teapot)", "unknown body 'teapot'; allowed:"),
+    ("place(wooden_stick)", "place takes 2 arguments (?o, ?s), got 1"),
+    ("grasp wooden_stick", "steps must read like"),
+])
+def test_probe_bad_steps_are_clear_errors(steps, message, capsys):
+    assert main(["probe", "poke", "--steps", steps]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
