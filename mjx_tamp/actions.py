@@ -15,7 +15,8 @@ Poses: ``g`` is the TCP pose in the grasped object's frame; approach is the TCP'
   retreat backs off ``Motion.approach`` along -z.
 - move-with-contact(t, x, s) / push(x, s): the contact pose of the tool (or TCP) from C; the
   pre-contact TCP backs off ``Motion.backoff`` against the push direction, then a straight push
-  of ``backoff + d``, d ~ U[0.05, 0.25] m, through IK waypoints.
+  of ``backoff + d``, d ~ U[0.05, 0.25] m, through IK waypoints; the gripper then goes back
+  ``Motion.push_retreat`` along the line (a held tool stays where the push left it).
 """
 
 from __future__ import annotations
@@ -48,6 +49,10 @@ class Motion:
     lift: float = 0.10
     release_gap: float = 0.01
     backoff: float = 0.03
+    # A gripper push ends by going back this far along its line: the fingers left on what they
+    # pushed made the empty hand seem to prop it up (51 of 64 rolled-out edge pushes of the
+    # plate failed so, with the plate moved as it should).
+    push_retreat: float = 0.03
     path_waypoints: int = 8
     path_resolution: float = 0.05  # rad of the largest joint change between collision checks
     push: PushConfig = PushConfig()
@@ -305,10 +310,16 @@ class Proposer:
         rel = np.concatenate([np.asarray(params.pose.pos), np.asarray(params.pose.quat),
                               direction, np.asarray(push.distance)[:, None] - m.backoff], -1)
         touch = (target,) if tool == GRIPPER else (tool, target)
+        back = None
+        if tool == GRIPPER and m.push_retreat > 0:  # the waypoint push_retreat back on the line
+            k = q_push.shape[1] - 1
+            dist = np.maximum(np.asarray(push.distance, np.float64), 1e-6)
+            idx = np.clip(k - np.ceil(m.push_retreat * k / dist).astype(int), 0, k)
+            back = q_push[np.arange(len(q_push)), idx][:, None]
 
         def make(start, paths, keep):
             return operators.push(self.scene, start, paths, q_push[keep], grip=CLOSED,
-                                  touch=touch)
+                                  touch=touch, retreat=None if back is None else back[keep])
 
         allowed = (target,) if tool == GRIPPER else (tool,)
         fingers = 0.0 if tool == GRIPPER else None  # the push closes the empty gripper first

@@ -210,12 +210,15 @@ def place(scene: Scene, start: State, obj: str, path, retreat, timing: Timing = 
 
 
 def push(scene: Scene, start: State, path, push_path, grip=CLOSED, touch=(),
-         timing: Timing = Timing()) -> OperatorCall:
+         timing: Timing = Timing(), retreat=None) -> OperatorCall:
     """Move-with-contact: follow ``path`` (B, W, 7) to pre-contact, then ``push_path`` (B, P, 7) at
-    the push speed, fingers at ``grip``; the gripper may touch ``touch``."""
+    the push speed, fingers at ``grip``, then ``retreat`` (B, R, 7; none when None) at the same
+    speed; the gripper may touch ``touch``."""
     start, b = _start(scene, start)
     path = _batched("push approach path", path, b, True)
     pp = _batched("push path", push_path, b, True)
+    if retreat is not None:
+        pp = np.concatenate([pp, _batched("push retreat", retreat, b, True)], 1)
     g = _grip("push grip", grip, b)
     q = np.concatenate([_arm(scene, start), path, pp], 1)
     w = q.shape[1]
