@@ -267,6 +267,13 @@ def effects_failure(op: GroundOp, before: frozenset[Atom], after: frozenset[Atom
     return None
 
 
+def atoms_after(op: GroundOp, before: frozenset[Atom], observed: frozenset[Atom]
+                ) -> frozenset[Atom]:
+    """A surviving sample's atoms: those observed in its end state, and the planning-only atoms
+    ``op`` claims from ``before`` (they guide the search and are not observed)."""
+    return observed | planning_atoms(op.apply(symbolic_state(before)))
+
+
 def _effects_hold(op: GroundOp, before: frozenset[Atom], after: frozenset[Atom],
                   q_before: np.ndarray, end: State, scene: Scene) -> bool:
     return effects_failure(op, before, after, q_before, end, scene) is None
@@ -496,8 +503,7 @@ class Planner:
                 for i in np.flatnonzero(good):
                     p = int(parents[i])
                     surv_states.append((end_q[i], end_v[i]))
-                    surv_atoms.append(res.atoms[i] | planning_atoms(
-                        op.apply(symbolic_state(atoms[p]))))
+                    surv_atoms.append(atoms_after(op, atoms[p], res.atoms[i]))
                     values = {kk: np.asarray(v[i]).round(6).tolist()
                               for kk, v in prop.values.items()}
                     records.append((int(rec_idx[p]), StepPlan(str(op), op.schema.name, op.args,

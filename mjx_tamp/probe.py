@@ -21,11 +21,11 @@ import numpy as np
 
 from mjx_tamp.actions import slot_of
 from mjx_tamp.errors import ConfigError, UnknownNameError
-from mjx_tamp.planner import GENERIC, Planner, effects_failure, left_graspable
+from mjx_tamp.planner import GENERIC, Planner, atoms_after, effects_failure, left_graspable
 from mjx_tamp.samplers.base import SampleCounter
 from mjx_tamp.sim.rollout import Reason
 from mjx_tamp.sim.state import State
-from mjx_tamp.symbolic import GroundOp, basis_schemas, ground_op, planning_atoms, symbolic_state
+from mjx_tamp.symbolic import GroundOp, basis_schemas, ground_op
 
 SURVIVED = "survived"
 
@@ -108,7 +108,7 @@ def probe_steps(planner: Planner, init: State, steps: Sequence[GroundOp], seed: 
         prop = planner.proposer.propose(k_prop, op, states,
                                         {slot: planner.samplers[GENERIC][slot]},
                                         SampleCounter(), candidates)
-        stats = {f: int(v) for f, v in prop.stats.items()}
+        stats = dict(prop.stats)
         if prop.call is None:
             out.append(StepProbe(str(op), _moved_object(op), stats, [], [], []))
             break
@@ -137,8 +137,7 @@ def probe_steps(planner: Planner, init: State, steps: Sequence[GroundOp], seed: 
             break
         pick = good[np.arange(n) % len(good)]
         states = State(end_q[pick], end_v[pick])
-        atoms = [res.atoms[i] | planning_atoms(op.apply(symbolic_state(atoms[parent[i]])))
-                 for i in pick]
+        atoms = [atoms_after(op, atoms[parent[i]], res.atoms[i]) for i in pick]
     return out
 
 

@@ -21,9 +21,8 @@ def edge():
     return problem, Proposer(problem.scene, collision_scene(problem.scene))
 
 
-def _states(problem, n, qpos=None):
-    q = problem.state.qpos if qpos is None else qpos
-    return State(np.repeat(q[None], n, 0), np.zeros((n, problem.scene.nv)))
+def _states(problem, n):
+    return State(np.repeat(problem.state.qpos[None], n, 0), np.zeros((n, problem.scene.nv)))
 
 
 def test_gripper_push_ends_backed_off_along_its_line(edge):
