@@ -13,12 +13,13 @@ cheap checks (:mod:`mjx_tamp.samplers.checks`):
   support's convex pieces on that vertical line (p2, n2: the point and its face normal).
   Valid: the line crosses the support, that face looks up (n2w . z > PLACE_NORMAL_Z), and
   :func:`checks.points_clear` (P's penetration test).
-- CONTACT -> :class:`SurfaceParams`: the drawn tool pose in the target frame and push direction
-  (n2_world = -push, world); p2 the target point furthest along n2 (the face pushed), p1 the
-  same point in the tool frame and n1 = -n2w in the tool frame, so T p1 = T_target p2 and
-  T n1 = -n2w hold. Valid: C's tests (push perpendicular to the support normal, no
-  penetration, the target by its exact pieces) and some tool point within CONTACT_GAP of the
-  target.
+- CONTACT -> :class:`SurfaceParams`: the drawn tool pose in the target frame, moved along the
+  drawn push direction (n2_world = -push, world) to where it first touches the target
+  (:func:`checks.first_touch`; unmoved if the line misses it); p2 the target point furthest
+  along n2 (the face pushed), p1 the same point in the tool frame and n1 = -n2w in the tool
+  frame, so T p1 = T_target p2 and T n1 = -n2w hold. Valid: C's tests (push perpendicular
+  to the support normal, no penetration, the target by its exact pieces) and some tool point
+  within CONTACT_GAP of the target.
 :func:`training_pairs` turns the planner's recorded slot values into (context, params) rows.
 """
 
@@ -103,6 +104,11 @@ def _contact_checks(pose: Pose, push: Array, tool_points: Array, target: Surface
 
     def one(pose, push, tp, ns, obs):
         n = pose.pos.shape[0]
+        # Along its push line, where a drawn tool first touches is geometry, not learning: the
+        # checks want it within millimetres (2 mm deep, 1 cm off), and 95% of the learned poke
+        # contacts, 4-6 cm off at the median, failed only there.
+        t, _ = checks.first_touch(pose, tool_points, push, planes)
+        pose = Pose(pose.pos + t[:, None] * push, pose.quat)
         tp_n = Pose(jnp.broadcast_to(tp.pos, (n, 3)), jnp.broadcast_to(tp.quat, (n, 4)))
         world = tp_n @ pose
         n2 = -push  # target frame

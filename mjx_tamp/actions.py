@@ -53,6 +53,10 @@ class Motion:
     # pushed made the empty hand seem to prop it up (51 of 64 rolled-out edge pushes of the
     # plate failed so, with the plate moved as it should).
     push_retreat: float = 0.03
+    # A held tool's push ends by going back along its line to where it began, at the free-motion
+    # speed: a poke left the stick in the tunnel, and from there every placement of it failed
+    # the straight path check (the poke_slope_blocker composition lost 5 of 12 tries so).
+    tool_retreat: bool = True
     path_waypoints: int = 8
     path_resolution: float = 0.05  # rad of the largest joint change between collision checks
     push: PushConfig = PushConfig()
@@ -310,16 +314,19 @@ class Proposer:
         rel = np.concatenate([np.asarray(params.pose.pos), np.asarray(params.pose.quat),
                               direction, np.asarray(push.distance)[:, None] - m.backoff], -1)
         touch = (target,) if tool == GRIPPER else (tool, target)
-        back = None
+        back, fast = None, None
         if tool == GRIPPER and m.push_retreat > 0:  # the waypoint push_retreat back on the line
             k = q_push.shape[1] - 1
             dist = np.maximum(np.asarray(push.distance, np.float64), 1e-6)
             idx = np.clip(k - np.ceil(m.push_retreat * k / dist).astype(int), 0, k)
             back = q_push[np.arange(len(q_push)), idx][:, None]
+        elif tool != GRIPPER and m.tool_retreat:  # the push line's waypoints in reverse
+            back, fast = q_push[:, -2::-1], operators.Timing().speed
 
         def make(start, paths, keep):
             return operators.push(self.scene, start, paths, q_push[keep], grip=CLOSED,
-                                  touch=touch, retreat=None if back is None else back[keep])
+                                  touch=touch, retreat=None if back is None else back[keep],
+                                  retreat_speed=fast)
 
         allowed = (target,) if tool == GRIPPER else (tool,)
         fingers = 0.0 if tool == GRIPPER else None  # the push closes the empty gripper first

@@ -1,4 +1,4 @@
-"""The proposer's programs: the gripper push's retreat."""
+"""The proposer's programs: the retreats of a gripper push and of a held tool's push."""
 
 import jax
 import jax.numpy as jnp
@@ -7,10 +7,13 @@ import pytest
 
 import envs
 from mjx_tamp.actions import Motion, Proposer
+from mjx_tamp.planner import Planner, PlannerConfig
 from mjx_tamp.robot import ik
 from mjx_tamp.robot.collision import collision_scene
+from mjx_tamp.robot.control import segment_times
 from mjx_tamp.samplers import ContactSampler
 from mjx_tamp.samplers.base import SampleCounter
+from mjx_tamp.sim.operators import Timing
 from mjx_tamp.sim.state import State
 from mjx_tamp.symbolic import SlotKind, basis_schemas, ground_op
 
@@ -23,6 +26,11 @@ def edge():
 
 def _states(problem, n):
     return State(np.repeat(problem.state.qpos[None], n, 0), np.zeros((n, problem.scene.nv)))
+
+
+def _states_at(state, n):
+    return State(np.repeat(np.asarray(state.qpos)[None], n, 0),
+                 np.repeat(np.asarray(state.qvel)[None], n, 0))
 
 
 def test_gripper_push_ends_backed_off_along_its_line(edge):
@@ -47,3 +55,29 @@ def test_gripper_push_ends_backed_off_along_its_line(edge):
     assert np.all(along > -m.push_retreat - 0.025), along
     sideways = np.linalg.norm(step - along[:, None] * direction, axis=-1)
     assert np.all(sideways < 0.01), sideways
+
+
+def test_a_held_tools_push_goes_back_along_its_line_to_where_it_began():
+    """After a poke the stick retraces the push line's waypoints in reverse, at the free-motion
+    speed, so that it leaves the tunnel before the next motion."""
+    problem = envs.make("poke", "wooden_stick", seed=0)
+    planner = Planner(problem.scene, PlannerConfig(particles=8, backend="mujoco"))
+    held = planner.solve_skeleton(problem.state, frozenset(),
+                                  [ground_op(basis_schemas()["grasp"], ("wooden_stick",))])
+    assert held.success, held.message
+    op = ground_op(basis_schemas()["move-with-contact"], ("wooden_stick", "target", "table"))
+    prop = planner.proposer.propose(jax.random.PRNGKey(0), op, _states_at(held.end_state, 8),
+                                    {SlotKind.CONTACT: ContactSampler(n=64)}, SampleCounter(), 8)
+    assert prop.call is not None, prop.stats
+    m = Motion()
+    line = 1 + m.path_waypoints
+    pushed = line + m.push.waypoints
+    program = prop.call.program
+    q = np.asarray(program.q)
+    np.testing.assert_array_equal(q[:, pushed:pushed + m.push.waypoints - 1],
+                                  q[:, pushed - 2:line - 1:-1])
+    t = np.asarray(program.t)
+    back = q[:, pushed - 1:pushed + m.push.waypoints - 1]
+    np.testing.assert_allclose(np.diff(t[:, pushed - 1:pushed + m.push.waypoints - 1], axis=1),
+                               segment_times(back, Timing().speed), atol=1e-9)
+    assert Timing().speed > Timing().push_speed

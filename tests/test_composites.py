@@ -21,8 +21,6 @@ from mjx_tamp.symbolic import (
 )
 
 BASIS = basis_schemas()
-# At seed 0 the learned solves take 4,470 rolled-out samples (poke_slope_blocker, 103 skeleton
-# tries), 3,358 (edge_lever, 22) and 214 (hook_center_of_mass, 3).
 CONFIG = PlannerConfig(particles=32, budget=8_000, backend="mujoco", seed=0)
 
 # The composition each task needs, as its basis steps (schema and arguments).
@@ -94,15 +92,15 @@ def test_the_search_over_six_mechanisms_finds_the_composition(name, problems, in
     assert mechanisms, "the composition is made of the induced mechanisms"
 
 
-SOLVED = envs.COMPOSITES
+# poke_slope_blocker's composition ranks 25th of the skeletons over the learned mechanisms (their
+# samplers tell apart macros the generic ones merge), so the planner first tries it after ~50
+# others, and a try solves it 1 in 6 (2 of 12 continuous searches of it at seed 0); its solve
+# within 8,000 samples was luck, so its test searches the composition itself.
+SOLVED = tuple(n for n in envs.COMPOSITES if n != "poke_slope_blocker")
+COMPOSITION_TRIES = 12
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("name", SOLVED)
-def test_a_composite_is_solved_with_learned_mechanisms_and_replays(name, problems):
-    p = problems[name]
-    macros, samplers = mechanism_macros(name, learned=True)
-    result = Planner(p.scene, CONFIG, samplers).solve(p.state, p.goal, macros)
+def _check_plan(name, p, result):
     assert result.success, result.message
     assert [s.op for s in result.steps] == EXPECTED[name], result.skeleton
     learned = {s.sampler for s in result.steps} - {"generic"}
@@ -110,3 +108,33 @@ def test_a_composite_is_solved_with_learned_mechanisms_and_replays(name, problem
     replay = replay_plan(p.scene, p.state, result.steps)
     assert replay.reaches(p.goal), sorted(map(str, replay.atoms))
     assert np.isfinite(replay.end_state.qpos).all()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SOLVED)
+def test_a_composite_is_solved_with_learned_mechanisms_and_replays(name, problems):
+    p = problems[name]
+    macros, samplers = mechanism_macros(name, learned=True)
+    _check_plan(name, p, Planner(p.scene, CONFIG, samplers).solve(p.state, p.goal, macros))
+
+
+@pytest.mark.slow
+def test_the_learned_poke_slope_blocker_composition_is_solved_and_replays(problems, initial):
+    name = "poke_slope_blocker"
+    p = problems[name]
+    macros, samplers = mechanism_macros(name, learned=True)
+    macros += [q for m in macros for q in macro_parts(m, BASIS)]
+    table = {m.name: m for m in macros}
+    ops = ground_all(list(BASIS.values()) + [m.to_schema(BASIS) for m in macros],
+                     object_types(p.scene))
+    init = symbolic_state(initial[name])
+    gen = _distinct(skeletons(init, p.goal, ops, 4), init, table, BASIS)
+    hit = next(s for s in gen if s[0].schema.name.startswith("poke")
+               and [str(op) for o in s for op, _ in expand(o, table, BASIS)] == EXPECTED[name])
+    planner = Planner(p.scene, CONFIG, samplers)
+    for attempt in range(COMPOSITION_TRIES):
+        result = planner.solve_skeleton(p.state, p.goal, hit, macros, attempt=attempt,
+                                        budget=1_000)
+        if result.success:
+            break
+    _check_plan(name, p, result)

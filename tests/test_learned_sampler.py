@@ -229,6 +229,18 @@ def test_decoders_accept_what_the_generic_samplers_find(hook):
     assert v.sum() > 10 and np.asarray(d.valid)[v].mean() >= 0.9
     np.testing.assert_allclose(np.asarray(d.params.n2_world)[v], np.asarray(c.params.n2_world)[v],
                                atol=1e-4)
+    # along the push line the decoder puts the tool where it touches: a few millimetres from
+    # where C put it (C's touching point need not be one of the check points), and, where the
+    # line meets the target, the same wherever on the line it was drawn
+    near = np.linalg.norm(np.asarray(d.params.world.pos) - np.asarray(c.params.world.pos), axis=-1)
+    assert np.all(near[v] < 0.01), near[v].max()
+    shifted = vec.copy()
+    shifted[..., :3] += np.random.default_rng(0).uniform(-0.05, 0.05, (2, 256, 1)) * vec[..., 9:12]
+    s = decode_contacts(edge.scene, "gripper", "document", "table", np.asarray(es.qpos), shifted)
+    np.testing.assert_array_equal(np.asarray(s.valid), np.asarray(d.valid))
+    ok = np.asarray(d.valid)
+    np.testing.assert_allclose(np.asarray(s.params.world.pos)[ok],
+                               np.asarray(d.params.world.pos)[ok], atol=2e-4)
 
 
 @pytest.mark.parametrize("kind", [SlotKind.PLACEMENT, SlotKind.CONTACT])

@@ -561,3 +561,49 @@ def test_tool_proposal_weights_the_ends_of_a_stick():
     assert probs[ends].sum() == pytest.approx(contact.TIP_SHARE + (1 - contact.TIP_SHARE)
                                               * ends.mean(), abs=1e-6)
     assert probe == pytest.approx(contact.PROBE_FRACTION * 0.02, abs=1e-4)
+
+
+def test_first_touch_agrees_with_mujoco_rays():
+    """A point set swept along a line from far behind first touches two boxes (one turned)
+    where the nearest of MuJoCo's rays from its points (cast from 1 m back) says, whether it
+    lies before, inside or past them; then its deepest point is on a face (hull_depth 0). A line
+    past both boxes is no hit."""
+    import mujoco
+
+    from mjx_tamp.samplers import checks
+
+    parts = (box((0.03, 0.02, 0.025)), box((0.02, 0.02, 0.02), pos=(0.0, 0.08, 0.0), yaw=0.6))
+    planes = bodies.hull_planes(Shape("pair", parts, mass=0.1))
+    model = mujoco.MjModel.from_xml_string(
+        '<mujoco><compiler angle="radian"/><worldbody><geom type="box" size=".03 .02 .025"/>'
+        '<geom type="box" size=".02 .02 .02" pos="0 .08 0" euler="0 0 .6"/></worldbody>'
+        '</mujoco>')
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    rng = np.random.default_rng(0)
+    n = 64
+    points = jnp.asarray(rng.uniform(-0.01, 0.01, (12, 3)), jnp.float32)
+    pos = rng.uniform((-0.05, -0.04, -0.03), (0.05, 0.12, 0.03), (n, 3))
+    pos[: n // 2, 0] = -0.2  # half start well behind both
+    quat = Rotation.random(n, random_state=2).as_quat(scalar_first=True)
+    d = np.zeros((n, 3))
+    d[:, 0] = 1.0
+    d[n // 2:] = rng.normal(size=(n - n // 2, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    pose = Pose(jnp.asarray(pos, jnp.float32), jnp.asarray(quat, jnp.float32))
+    t, hit = map(np.asarray, checks.first_touch(pose, points, jnp.asarray(d, jnp.float32),
+                                                planes))
+    world = np.asarray(checks.posed_points(pose, points), np.float64)
+    origin = Pose(jnp.zeros(3), jnp.array([1.0, 0, 0, 0]))
+    geomid = np.zeros(1, np.int32)
+    for i in range(n):
+        rays = [mujoco.mj_ray(model, data, p - d[i], d[i], None, 1, -1, geomid) for p in world[i]]
+        rays = [r - 1.0 for r in rays if r >= 0]
+        assert hit[i] == bool(rays), i
+        if rays:
+            assert abs(t[i] - min(rays)) < 1e-5, (i, t[i], min(rays))
+            moved = Pose(pose.pos[i:i + 1] + t[i] * jnp.asarray(d[i:i + 1], jnp.float32),
+                         pose.quat[i:i + 1])
+            after = float(checks.hull_depth(moved, points, origin, planes)[0])
+            assert abs(after) < 1e-5, (i, after)
+    assert hit[: n // 2].sum() > 10 and (~hit).sum() > 3 and (t[hit] < 0).sum() > 3

@@ -11,6 +11,8 @@ for callers holding (B, N) candidates. Every function here is pure and jittable.
 - :func:`points_clear`: no check point of a posed body lies deeper than ``tol`` inside an
   obstacle box (P and C);
 - :func:`hull_depth`: how deep posed points go into a body's convex pieces, exactly (C's target);
+- :func:`first_touch`: how far a body moved along a line goes before it first touches another
+  body's convex pieces (to bring a learned contact onto the target's face);
 - :func:`support_top`: where a vertical line leaves a support's convex pieces upwards (to rest a
   placed object on it).
 """
@@ -94,6 +96,26 @@ def hull_depth(world: Pose, points: Array, hull_pose: Pose, planes: Array) -> Ar
     local = hull_pose.inverse().apply(pts)
     signed = jnp.einsum("pfj,nsj->nspf", planes[..., :3], local) + planes[..., 3]
     return jnp.max(-jnp.max(signed, -1), axis=(-1, -2))
+
+
+def first_touch(pose: Pose, points: Array, direction: Array, planes: Array) -> tuple[Array, Array]:
+    """(t (N,), hit (N,)): swept along ``direction`` (N, 3, unit) from far behind, the body
+    whose points (S, 3) ``pose`` (Pose (N,)) places in the frame of the convex pieces
+    ``planes`` (P, F, 4) first touches one when moved by t from its pose: negative when it
+    touched before getting there (it penetrates a piece, or lies past one). ``hit`` is False,
+    and t 0, where no point's line crosses any piece."""
+    local = posed_points(pose, points)  # (N, S, 3)
+    g = jnp.einsum("pfj,nsj->nspf", planes[..., :3], local) + planes[..., 3]
+    h = jnp.einsum("pfj,nj->npf", planes[..., :3], direction)[:, None]  # (N, 1, P, F)
+    safe = jnp.where(jnp.abs(h) > 1e-9, h, 1.0)
+    cross = -g / safe  # where the line meets each face plane
+    t_in = jnp.max(jnp.where(h < -1e-9, cross, -jnp.inf), -1)  # (N, S, P): enters the piece
+    t_out = jnp.min(jnp.where(h > 1e-9, cross, jnp.inf), -1)
+    along = jnp.all(jnp.where(jnp.abs(h) <= 1e-9, g <= 0, True), -1)  # inside parallel faces
+    meets = along & (t_in <= t_out) & jnp.isfinite(t_in)
+    t = jnp.min(jnp.where(meets, t_in, jnp.inf), axis=(-1, -2))
+    hit = jnp.isfinite(t)
+    return jnp.where(hit, t, 0.0), hit
 
 
 def support_top(planes: Array, xy: Array) -> tuple[Array, Array, Array]:

@@ -210,20 +210,26 @@ def place(scene: Scene, start: State, obj: str, path, retreat, timing: Timing = 
 
 
 def push(scene: Scene, start: State, path, push_path, grip=CLOSED, touch=(),
-         timing: Timing = Timing(), retreat=None) -> OperatorCall:
+         timing: Timing = Timing(), retreat=None, retreat_speed: float | None = None
+         ) -> OperatorCall:
     """Move-with-contact: follow ``path`` (B, W, 7) to pre-contact, then ``push_path`` (B, P, 7) at
-    the push speed, fingers at ``grip``, then ``retreat`` (B, R, 7; none when None) at the same
-    speed; the gripper may touch ``touch``."""
+    the push speed, fingers at ``grip``, then ``retreat`` (B, R, 7; none when None) at
+    ``retreat_speed`` (default the push speed); the gripper may touch ``touch``."""
     start, b = _start(scene, start)
     path = _batched("push approach path", path, b, True)
     pp = _batched("push path", push_path, b, True)
+    n_back = 0
     if retreat is not None:
-        pp = np.concatenate([pp, _batched("push retreat", retreat, b, True)], 1)
+        back = _batched("push retreat", retreat, b, True)
+        n_back = back.shape[1]
+        pp = np.concatenate([pp, back], 1)
     g = _grip("push grip", grip, b)
     q = np.concatenate([_arm(scene, start), path, pp], 1)
     w = q.shape[1]
     speeds = np.full(w - 1, timing.speed)
     speeds[path.shape[1]:] = timing.push_speed
+    if n_back and retreat_speed is not None:
+        speeds[w - 1 - n_back:] = retreat_speed
     prog = assemble(q, np.repeat(g[:, None], w, 1), speeds, timing.hold_s)
     return OperatorCall(OpKind.MOVE_WITH_CONTACT, start, prog, _touch(scene, touch), None, timing)
 
