@@ -314,19 +314,19 @@ class Proposer:
         rel = np.concatenate([np.asarray(params.pose.pos), np.asarray(params.pose.quat),
                               direction, np.asarray(push.distance)[:, None] - m.backoff], -1)
         touch = (target,) if tool == GRIPPER else (tool, target)
-        back, fast = None, None
+        back, fast = None, False
         if tool == GRIPPER and m.push_retreat > 0:  # the waypoint push_retreat back on the line
             k = q_push.shape[1] - 1
             dist = np.maximum(np.asarray(push.distance, np.float64), 1e-6)
             idx = np.clip(k - np.ceil(m.push_retreat * k / dist).astype(int), 0, k)
             back = q_push[np.arange(len(q_push)), idx][:, None]
         elif tool != GRIPPER and m.tool_retreat:  # the push line's waypoints in reverse
-            back, fast = q_push[:, -2::-1], operators.Timing().speed
+            back, fast = q_push[:, -2::-1], True
 
         def make(start, paths, keep):
             return operators.push(self.scene, start, paths, q_push[keep], grip=CLOSED,
                                   touch=touch, retreat=None if back is None else back[keep],
-                                  retreat_speed=fast)
+                                  fast_retreat=fast)
 
         allowed = (target,) if tool == GRIPPER else (tool,)
         fingers = 0.0 if tool == GRIPPER else None  # the push closes the empty gripper first

@@ -73,19 +73,26 @@ def test_each_task_starts_where_no_single_mechanism_suffices(initial):
     assert not _held_back(initial["poke_slope_blocker"], "wooden_stick")
 
 
+def _compositions(p, macros, atoms):
+    """(the distinct skeletons over the basis operators and ``macros`` with their parts, from
+    ``atoms`` to ``p``'s goal, shortest first, each with its basis steps; those macros)."""
+    macros = list(macros) + [q for m in macros for q in macro_parts(m, BASIS)]
+    table = {m.name: m for m in macros}
+    ops = ground_all(list(BASIS.values()) + [m.to_schema(BASIS) for m in macros],
+                     object_types(p.scene))
+    init = symbolic_state(atoms)
+    gen = ((s, [str(op) for o in s for op, _ in expand(o, table, BASIS)])
+           for s in _distinct(skeletons(init, p.goal, ops, 4), init, table, BASIS))
+    return gen, macros
+
+
 @pytest.mark.parametrize("name", envs.COMPOSITES)
 def test_the_search_over_six_mechanisms_finds_the_composition(name, problems, initial):
     p = problems[name]
     macros, _ = mechanism_macros(name)
     assert {m.name for m in macros} == set(envs.ALL)
-    macros += [q for m in macros for q in macro_parts(m, BASIS)]
-    table = {m.name: m for m in macros}
-    ops = ground_all(list(BASIS.values()) + [m.to_schema(BASIS) for m in macros],
-                     object_types(p.scene))
-    init = symbolic_state(initial[name])
-    found = list(itertools.islice(_distinct(skeletons(init, p.goal, ops, 4), init, table, BASIS),
-                                  CONFIG.max_skeletons))
-    steps = [[str(op) for o in s for op, _ in expand(o, table, BASIS)] for s in found]
+    gen, _ = _compositions(p, macros, initial[name])
+    found, steps = zip(*itertools.islice(gen, CONFIG.max_skeletons), strict=True)
     assert EXPECTED[name] in steps, "\n".join(" -> ".join(map(str, s)) for s in found)
     hit = found[steps.index(EXPECTED[name])]
     mechanisms = {o.schema.name.split("[")[0] for o in hit} & set(envs.ALL)
@@ -123,14 +130,9 @@ def test_the_learned_poke_slope_blocker_composition_is_solved_and_replays(proble
     name = "poke_slope_blocker"
     p = problems[name]
     macros, samplers = mechanism_macros(name, learned=True)
-    macros += [q for m in macros for q in macro_parts(m, BASIS)]
-    table = {m.name: m for m in macros}
-    ops = ground_all(list(BASIS.values()) + [m.to_schema(BASIS) for m in macros],
-                     object_types(p.scene))
-    init = symbolic_state(initial[name])
-    gen = _distinct(skeletons(init, p.goal, ops, 4), init, table, BASIS)
-    hit = next(s for s in gen if s[0].schema.name.startswith("poke")
-               and [str(op) for o in s for op, _ in expand(o, table, BASIS)] == EXPECTED[name])
+    gen, macros = _compositions(p, macros, initial[name])
+    hit = next(s for s, steps in gen
+               if s[0].schema.name.startswith("poke") and steps == EXPECTED[name])
     planner = Planner(p.scene, CONFIG, samplers)
     for attempt in range(COMPOSITION_TRIES):
         result = planner.solve_skeleton(p.state, p.goal, hit, macros, attempt=attempt,

@@ -210,11 +210,10 @@ def place(scene: Scene, start: State, obj: str, path, retreat, timing: Timing = 
 
 
 def push(scene: Scene, start: State, path, push_path, grip=CLOSED, touch=(),
-         timing: Timing = Timing(), retreat=None, retreat_speed: float | None = None
-         ) -> OperatorCall:
+         timing: Timing = Timing(), retreat=None, fast_retreat: bool = False) -> OperatorCall:
     """Move-with-contact: follow ``path`` (B, W, 7) to pre-contact, then ``push_path`` (B, P, 7) at
-    the push speed, fingers at ``grip``, then ``retreat`` (B, R, 7; none when None) at
-    ``retreat_speed`` (default the push speed); the gripper may touch ``touch``."""
+    the push speed, fingers at ``grip``, then ``retreat`` (B, R, 7; none when None) at the push
+    speed, or the free-motion speed if ``fast_retreat``; the gripper may touch ``touch``."""
     start, b = _start(scene, start)
     path = _batched("push approach path", path, b, True)
     pp = _batched("push path", push_path, b, True)
@@ -228,8 +227,8 @@ def push(scene: Scene, start: State, path, push_path, grip=CLOSED, touch=(),
     w = q.shape[1]
     speeds = np.full(w - 1, timing.speed)
     speeds[path.shape[1]:] = timing.push_speed
-    if n_back and retreat_speed is not None:
-        speeds[w - 1 - n_back:] = retreat_speed
+    if n_back and fast_retreat:
+        speeds[w - 1 - n_back:] = timing.speed
     prog = assemble(q, np.repeat(g[:, None], w, 1), speeds, timing.hold_s)
     return OperatorCall(OpKind.MOVE_WITH_CONTACT, start, prog, _touch(scene, touch), None, timing)
 
