@@ -36,9 +36,6 @@ demo: sysdeps $(STAMP)
 # processes run side by side (one is mostly XLA compiles, the other rollouts and host-side
 # checks) with a compile cache each, since JAX writes cache entries in place; the MJX log is
 # printed when both are done. --durations: the log says which tests take CI's time.
-# The same segfault, in JAX's cache write (compilation_cache.put_executable_and_time), once
-# killed the main process in a cold-cache CI run (session 14, in test_selfplay): a process
-# killed by a signal, not a failed test, runs once more, with the entries it wrote kept.
 MJX_TESTS = tests/test_rollout.py tests/test_backend_agreement.py tests/test_sim_agreement.py
 
 test: sysdeps $(STAMP)
@@ -46,10 +43,6 @@ test: sysdeps $(STAMP)
 	MJX_TAMP_TEST_CACHE_PART=mjx $(PY) -m pytest -q --durations=8 $(MJX_TESTS) \
 		> .mjx-tests.log 2>&1 & mjx=$$!; \
 	$(PY) -m pytest -q --durations=15 $(addprefix --ignore=,$(MJX_TESTS)); rest=$$?; \
-	if [ $$rest -ge 128 ]; then \
-		echo "---- the main process died of signal $$((rest - 128)); once more, cache warm ----"; \
-		$(PY) -m pytest -q --durations=15 $(addprefix --ignore=,$(MJX_TESTS)); rest=$$?; \
-	fi; \
 	wait $$mjx; mjx_rc=$$?; \
 	echo "---- the MJX modules (run beside the above; log: .mjx-tests.log) ----"; \
 	cat .mjx-tests.log; \
