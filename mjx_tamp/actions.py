@@ -27,6 +27,7 @@ from collections.abc import Mapping
 import jax
 import jax.numpy as jnp
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from mjx_tamp.geometry import Pose
 from mjx_tamp.robot import ik, panda
@@ -176,6 +177,11 @@ class Proposer:
         stats = {"drawn": int(valid.size), "sampler_rejected": int((~valid).sum()),
                  "ik_rejected": 0, "path_rejected": 0}
         flat = np.flatnonzero(valid.reshape(-1))
+        if len(flat):  # beyond the arm's span no IK can succeed: not worth an IK slot
+            near = self._within_span(op, roles, _flat(samples.params, flat), states,
+                                     flat // n_cand)
+            stats["ik_rejected"] = int((~near).sum())
+            flat = flat[near]
         width = min(4 * max_out, valid.size)
         if len(flat) > width:  # IK and path checks only for as many as could be used
             seed = int(jax.random.randint(k_s, (), 0, 2**30))
@@ -197,7 +203,7 @@ class Proposer:
         call_args, ok, values, allowed = build(k_ik, k_push, op, roles, params, qpos,
                                                       q_now)
         ok = ok & real
-        stats["ik_rejected"] = int((real & ~ok).sum())
+        stats["ik_rejected"] += int((real & ~ok).sum())
         keep = np.flatnonzero(ok)
         if len(keep) == 0:
             return Proposal(None, parent[:0], {}, stats)
@@ -249,6 +255,33 @@ class Proposer:
         out = np.zeros(len(qpos), bool)
         out[np.asarray(prop.parent, int)] = True
         return out
+
+    def _within_span(self, op: GroundOp, roles, params, states: State, parent: np.ndarray
+                     ) -> np.ndarray:
+        """(M,) whether each candidate's main TCP pose (at the grasp, the release, the contact)
+        lies within :data:`panda.SPAN` of the shoulder; ``parent`` (M,) indexes ``states``.
+        In numpy: M varies from call to call, and JAX would compile for every new M."""
+        name = op.schema.name
+        qpos = np.asarray(states.qpos, np.float64)
+
+        def rot(quat):
+            return Rotation.from_quat(np.asarray(quat, np.float64).reshape(-1, 4),
+                                      scalar_first=True)
+
+        if name == "grasp":
+            pos, quat = self.scene.object_pose(qpos[parent], roles["object"])
+            tcp = pos + rot(quat).apply(np.asarray(params.tcp.pos, np.float64))
+        else:
+            held = roles["object"] if name == "place" else roles.get("tool", GRIPPER)
+            tcp = np.asarray(params.world.pos, np.float64)
+            if name == "place":
+                tcp = tcp + [0.0, 0.0, self.motion.release_gap]
+            if held != GRIPPER:  # the current grasp (the TCP in the held object's frame)
+                q_now = np.clip(qpos[:, self.scene.arm_qpos_adr], *panda.JOINT_LIMITS.T)
+                local = np.asarray(self._held_grasp(qpos, q_now, held).pos, np.float64)
+                tcp = tcp + rot(params.world.quat).apply(local[parent])
+        shoulder = np.asarray(self.scene.spec.robot_base, np.float64) + [0, 0, panda.SHOULDER_Z]
+        return np.linalg.norm(tcp - shoulder, axis=-1) <= panda.SPAN
 
     # -- one builder per operator: (args for the call, ok mask, slot values, allowed bodies) --
 

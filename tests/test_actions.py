@@ -1,4 +1,5 @@
-"""The proposer's programs: the retreats of a gripper push and of a held tool's push."""
+"""The proposer's cheap checks and programs: the span pre-check, the retreats of a gripper push
+and of a held tool's push."""
 
 import jax
 import jax.numpy as jnp
@@ -11,7 +12,7 @@ from mjx_tamp.planner import Planner, PlannerConfig
 from mjx_tamp.robot import ik
 from mjx_tamp.robot.collision import collision_scene
 from mjx_tamp.robot.control import segment_times
-from mjx_tamp.samplers import ContactSampler
+from mjx_tamp.samplers import ContactSampler, GraspSampler
 from mjx_tamp.samplers.base import SampleCounter
 from mjx_tamp.sim.operators import Timing
 from mjx_tamp.sim.state import State
@@ -31,6 +32,35 @@ def _states(problem, n):
 def _states_at(state, n):
     return State(np.repeat(np.asarray(state.qpos)[None], n, 0),
                  np.repeat(np.asarray(state.qvel)[None], n, 0))
+
+
+def _grasp_stats(problem, proposer, obj, qpos):
+    op = ground_op(basis_schemas()["grasp"], (obj,))
+    prop = proposer.propose(jax.random.PRNGKey(0), op,
+                            _states_at(State(qpos, problem.state.qvel), 4),
+                            {SlotKind.GRASP: GraspSampler(n=64)}, SampleCounter(), 8)
+    st = prop.stats
+    return prop, st, st["drawn"] - st["sampler_rejected"]
+
+
+def test_grasps_beyond_the_span_are_rejected_before_ik(edge):
+    """The plate moved 1.5 m out (off the table, so that grasps of it are valid): every valid
+    grasp is beyond the arm's span and counted as having no IK, also those beyond the
+    4 x max_out that IK would have been tried on."""
+    problem, proposer = edge
+    far = problem.state.qpos.copy()
+    far[problem.scene.object_qpos_adr[problem.scene.object_index("plate")]] += 1.5
+    prop, st, valid = _grasp_stats(problem, proposer, "plate", far)
+    assert prop.call is None and valid > 4 * 8 and st["ik_rejected"] == valid, st
+
+
+def test_grasps_within_the_span_get_ik():
+    """The hook's stick where it lies, within reach: the span check passes its valid grasps on
+    to IK, and some are rolled out."""
+    problem = envs.make("hook", "l_stick", seed=0)
+    proposer = Proposer(problem.scene, collision_scene(problem.scene))
+    prop, st, valid = _grasp_stats(problem, proposer, "l_stick", problem.state.qpos)
+    assert valid > 0 and prop.call is not None and st["ik_rejected"] < valid, st
 
 
 def test_gripper_push_ends_backed_off_along_its_line(edge):

@@ -55,6 +55,16 @@ def test_jacobian_matches_finite_differences():
         np.testing.assert_allclose(jac[3:, i], ang, atol=2e-3)
 
 
+def test_no_configuration_puts_the_tcp_beyond_the_span():
+    """The proposer skips IK for poses farther than panda.SPAN from the shoulder: sound only if
+    no configuration within the joint limits reaches that far (the farthest of 100,000 random
+    ones comes within 5 cm of it, so the bound is not loose either)."""
+    qs = random_configs(100_000, 5)
+    tcp = np.asarray(ik.fk_pose(jnp.asarray(qs, jnp.float32)).pos)
+    far = np.linalg.norm(tcp - [0.0, 0.0, panda.SHOULDER_Z], axis=-1).max()
+    assert panda.SPAN - 0.05 < far < panda.SPAN
+
+
 def test_random_reachable_targets_are_solved():
     qs = random_configs(256, 1)
     target = ik.fk_pose(jnp.asarray(qs))
