@@ -36,13 +36,21 @@ demo: sysdeps $(STAMP)
 # processes run side by side (one is mostly XLA compiles, the other rollouts and host-side
 # checks) with a compile cache each, since JAX writes cache entries in place; the MJX log is
 # printed when both are done. --durations: the log says which tests take CI's time.
+# The same kind of segfault, in JAX's cache write (compilation_cache.put_executable_and_time),
+# then killed the main process late in its run, in test_selfplay, in every run with one more
+# compile-heavy test before it (session 14; the module alone passes): so the main modules run as
+# two processes, one after the other, the learning modules in the second.
 MJX_TESTS = tests/test_rollout.py tests/test_backend_agreement.py tests/test_sim_agreement.py
+LEARN_TESTS = tests/test_induction.py tests/test_learned_sampler.py tests/test_learning.py \
+	tests/test_selfplay.py
 
 test: sysdeps $(STAMP)
 	@ulimit -s 65536 2>/dev/null || true; \
 	MJX_TAMP_TEST_CACHE_PART=mjx $(PY) -m pytest -q --durations=8 $(MJX_TESTS) \
 		> .mjx-tests.log 2>&1 & mjx=$$!; \
-	$(PY) -m pytest -q --durations=15 $(addprefix --ignore=,$(MJX_TESTS)); rest=$$?; \
+	$(PY) -m pytest -q --durations=10 $(addprefix --ignore=,$(MJX_TESTS) $(LEARN_TESTS)); \
+		rest=$$?; \
+	$(PY) -m pytest -q --durations=5 $(LEARN_TESTS) || rest=1; \
 	wait $$mjx; mjx_rc=$$?; \
 	echo "---- the MJX modules (run beside the above; log: .mjx-tests.log) ----"; \
 	cat .mjx-tests.log; \
