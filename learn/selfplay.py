@@ -39,6 +39,9 @@ class SelfPlayConfig:
     def __post_init__(self):
         if not self.seeds:
             raise ConfigError("self-play needs at least one seed")
+        if self.max_attempts < 1:
+            raise ConfigError(f"self-play needs at least one attempt per instance, got "
+                              f"max_attempts={self.max_attempts}")
 
 
 def bind_macro(macro: Macro, demo_roles: dict[str, str], roles: dict[str, str]):

@@ -142,9 +142,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--objects", nargs="*", default=None, help="training objects (default all)")
     p.add_argument("--particles", type=int, default=32)
     p.add_argument("--epochs", type=int, default=300)
+    p.add_argument("--attempts", type=int, default=selfplay.SelfPlayConfig().max_attempts,
+                   help="skeleton attempts per self-play instance (more where a step rarely "
+                        "succeeds, such as the hook's pull)")
     args = p.parse_args(argv)
     sp = selfplay.SelfPlayConfig(
         seeds=tuple(range(100, 100 + args.seeds)), objects=tuple(args.objects or ()),
+        max_attempts=args.attempts,
         planner=dataclasses.replace(selfplay.SelfPlayConfig().planner,
                                     particles=args.particles))
     cfg = LearnConfig(selfplay=sp, train=dataclasses.replace(LearnConfig().train,

@@ -49,3 +49,10 @@ def test_self_play_goes_on_after_a_success_and_resumes(tmp_path):
     (tmp_path / selfplay.MANIFEST).unlink()
     with pytest.raises(ConfigError, match="no selfplay.json"):
         selfplay.collect(MECHANISM, macro, demo.roles, tmp_path, cfg)
+
+
+@pytest.mark.parametrize("field, value, match", [("seeds", (), "at least one seed"),
+                                                 ("max_attempts", 0, "at least one attempt")])
+def test_self_play_settings_that_collect_nothing_are_refused(field, value, match):
+    with pytest.raises(ConfigError, match=match):
+        dataclasses.replace(selfplay.SelfPlayConfig(), **{field: value})
