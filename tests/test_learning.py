@@ -86,3 +86,17 @@ def test_training_refuses_bad_data():
         fit(np.zeros((30, 2)), np.zeros((30, 2)), mdn.MDNConfig(1, 2))
     with pytest.raises(ConfigError, match="components"):
         mdn.MDNConfig(1, 2, components=0)
+
+
+def test_the_shipped_hook_has_a_learned_sampler_for_every_step():
+    """Its pull was left to the generic sampler while self-play kept fewer than 10 successful
+    pulls; a retrain that loses any step's model again fails here."""
+    from learn.train import default_checkpoint, load_mechanism
+
+    macro, samplers = load_mechanism(default_checkpoint("hook"), "hook")
+    names = [dict(step.samplers) for step in macro.steps]
+    assert [step.schema for step in macro.steps] == ["grasp", "move-with-contact", "place",
+                                                     "grasp"]
+    for k, by_slot in enumerate(names):
+        assert list(by_slot.values()) == [f"learned:hook/{k}"], (k, by_slot)
+        assert f"learned:hook/{k}" in samplers
