@@ -88,15 +88,16 @@ def test_training_refuses_bad_data():
         mdn.MDNConfig(1, 2, components=0)
 
 
-def test_the_shipped_hook_has_a_learned_sampler_for_every_step():
-    """Its pull was left to the generic sampler while self-play kept fewer than 10 successful
-    pulls; a retrain that loses any step's model again fails here."""
+@pytest.mark.parametrize("mechanism, schemas", [
+    ("hook", ["grasp", "move-with-contact", "place", "grasp"]), ("edge", ["push", "grasp"])])
+def test_shipped_checkpoints_have_a_learned_sampler_for_every_step(mechanism, schemas):
+    """The hook's pull and the edge's grasp were left to the generic samplers while self-play
+    kept fewer than 10 successes of them; a retrain that loses any step's model fails here."""
     from learn.train import default_checkpoint, load_mechanism
 
-    macro, samplers = load_mechanism(default_checkpoint("hook"), "hook")
-    names = [dict(step.samplers) for step in macro.steps]
-    assert [step.schema for step in macro.steps] == ["grasp", "move-with-contact", "place",
-                                                     "grasp"]
-    for k, by_slot in enumerate(names):
-        assert list(by_slot.values()) == [f"learned:hook/{k}"], (k, by_slot)
-        assert f"learned:hook/{k}" in samplers
+    macro, samplers = load_mechanism(default_checkpoint(mechanism), mechanism)
+    assert [step.schema for step in macro.steps] == schemas
+    for k, step in enumerate(macro.steps):
+        name = f"learned:{mechanism}/{k}"
+        assert list(dict(step.samplers).values()) == [name], (k, step.samplers)
+        assert name in samplers
