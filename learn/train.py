@@ -146,14 +146,14 @@ def main(argv: list[str] | None = None) -> int:
                    help="skeleton attempts per self-play instance (more where a step rarely "
                         "succeeds, such as the hook's pull)")
     args = p.parse_args(argv)
-    sp = selfplay.SelfPlayConfig(
-        seeds=tuple(range(100, 100 + args.seeds)), objects=tuple(args.objects or ()),
-        max_attempts=args.attempts,
-        planner=dataclasses.replace(selfplay.SelfPlayConfig().planner,
-                                    particles=args.particles))
-    cfg = LearnConfig(selfplay=sp, train=dataclasses.replace(LearnConfig().train,
-                                                             epochs=args.epochs))
-    try:
+    try:  # bad settings (no seeds, no attempts, ...) are refused with a message, not a traceback
+        sp = selfplay.SelfPlayConfig(
+            seeds=tuple(range(100, 100 + args.seeds)), objects=tuple(args.objects or ()),
+            max_attempts=args.attempts,
+            planner=dataclasses.replace(selfplay.SelfPlayConfig().planner,
+                                        particles=args.particles))
+        cfg = LearnConfig(selfplay=sp, train=dataclasses.replace(LearnConfig().train,
+                                                                 epochs=args.epochs))
         train_mechanism(args.mechanism, args.out or default_checkpoint(args.mechanism), cfg,
                         data_dir=args.data)
     except MjxTampError as exc:

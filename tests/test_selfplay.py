@@ -56,3 +56,10 @@ def test_self_play_goes_on_after_a_success_and_resumes(tmp_path):
 def test_self_play_settings_that_collect_nothing_are_refused(field, value, match):
     with pytest.raises(ConfigError, match=match):
         dataclasses.replace(selfplay.SelfPlayConfig(), **{field: value})
+
+
+def test_the_training_script_refuses_bad_settings_with_a_message(capsys):
+    from learn.train import main
+
+    assert main(["--mechanism", "hook", "--attempts", "0"]) == 2
+    assert "at least one attempt" in capsys.readouterr().err
