@@ -195,8 +195,7 @@ class Proposer:
         parent = flat // n_cand
         qpos = np.asarray(states.qpos)[parent]
         qvel = np.asarray(states.qvel)[parent]
-        # simulated joints can sit a hair beyond their (soft) limits
-        q_now = np.clip(qpos[:, self.scene.arm_qpos_adr], *panda.JOINT_LIMITS.T)
+        q_now = self._arm_joints(qpos)
         params = _flat(samples.params, flat)
         build = {"grasp": self._grasp, "place": self._place,
                  "move-with-contact": self._contact, "push": self._contact}[name]
@@ -277,8 +276,8 @@ class Proposer:
             if name == "place":
                 tcp = tcp + [0.0, 0.0, self.motion.release_gap]
             if held != GRIPPER:  # the current grasp (the TCP in the held object's frame)
-                q_now = np.clip(qpos[:, self.scene.arm_qpos_adr], *panda.JOINT_LIMITS.T)
-                local = np.asarray(self._held_grasp(qpos, q_now, held).pos, np.float64)
+                local = np.asarray(self._held_grasp(qpos, self._arm_joints(qpos), held).pos,
+                                   np.float64)
                 tcp = tcp + rot(params.world.quat).apply(local[parent])
         shoulder = np.asarray(self.scene.spec.robot_base, np.float64) + [0, 0, panda.SHOULDER_Z]
         return np.linalg.norm(tcp - shoulder, axis=-1) <= panda.SPAN
@@ -302,6 +301,11 @@ class Proposer:
             return operators.grasp(self.scene, start, obj, paths, q_g[keep], q_lift[keep])
 
         return ({"first": q_pre, "make": make}, ok, values, (obj,))
+
+    def _arm_joints(self, qpos: np.ndarray) -> np.ndarray:
+        """(N, 7) arm joint positions of ``qpos`` (N, nq), clipped to the joint limits:
+        simulated joints can sit a hair beyond their (soft) limits."""
+        return np.clip(qpos[:, self.scene.arm_qpos_adr], *panda.JOINT_LIMITS.T)
 
     def _held_grasp(self, qpos, q_now, obj) -> Pose:
         """The TCP pose in ``obj``'s frame for each state (the current grasp)."""

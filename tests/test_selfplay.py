@@ -11,7 +11,7 @@ import pytest
 
 from learn import selfplay
 from learn.induction import induce
-from learn.train import DEMOS, demo_problem
+from learn.train import DEMOS, demo_problem, main
 from mjx_tamp.errors import ConfigError
 from mjx_tamp.sim.recording import Recording
 
@@ -59,7 +59,5 @@ def test_self_play_settings_that_collect_nothing_are_refused(field, value, match
 
 
 def test_the_training_script_refuses_bad_settings_with_a_message(capsys):
-    from learn.train import main
-
     assert main(["--mechanism", "hook", "--attempts", "0"]) == 2
     assert "at least one attempt" in capsys.readouterr().err
