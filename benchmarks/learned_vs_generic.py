@@ -175,6 +175,12 @@ def main(argv=None) -> int:
                         "particles x steps, so a large batch hides a sampler's precision")
     p.add_argument("--loo-seeds", type=int, default=6, help="self-play seeds per object for "
                    "each leave-one-object-out checkpoint")
+    p.add_argument("--loo-data", type=Path, default=Path("out/selfplay_loo"),
+                   help="self-play datasets of the leave-one-object-out checkpoints, one folder "
+                        "per mechanism (resumable: a dataset collected by learn.train with the "
+                        "same settings is reused instance by instance)")
+    p.add_argument("--loo-only", action="store_true",
+                   help="skip the held-out-seeds split (with --loo)")
     p.add_argument("--objects", nargs="*", default=None,
                    help="evaluate on these objects only (default: all of the mechanism's)")
     p.add_argument("--time-limit", type=float, default=150.0, help="seconds per solve")
@@ -184,6 +190,8 @@ def main(argv=None) -> int:
     p.add_argument("--combine", type=Path, nargs="+", default=None,
                    help="run nothing: write the rows and runs of these result files into --out")
     args = p.parse_args(argv)
+    if args.loo_only and not args.loo:
+        p.error("--loo-only needs --loo")
     if args.combine:
         return combine(args.combine, args.out)
     enable_compilation_cache()
@@ -205,11 +213,12 @@ def main(argv=None) -> int:
         if not evaluated:
             p.error(f"none of --objects {args.objects} is an object of {mech}; allowed: "
                     f"{', '.join(objs)}")
-        splits = [("held_out_seeds", evaluated, default_checkpoint(mech))]
+        splits = [] if args.loo_only else [("held_out_seeds", evaluated,
+                                             default_checkpoint(mech))]
         if args.loo:
             # one dataset for all of the mechanism's splits: an object's instances are
             # collected once and each split trains on the instances of the other objects
-            data = Path("out/selfplay_loo") / mech
+            data = args.loo_data / mech
             sp_seeds = tuple(range(100, 100 + args.loo_seeds))
             for o in evaluated:
                 ck = Path(tempfile.mkdtemp()) / mech
