@@ -89,14 +89,23 @@ def test_training_refuses_bad_data():
 
 
 @pytest.mark.parametrize("mechanism, schemas", [
-    ("hook", ["grasp", "move-with-contact", "place", "grasp"]), ("edge", ["push", "grasp"])])
+    ("hook", ["grasp", "move-with-contact", "place", "grasp"]), ("edge", ["push", "grasp"]),
+    ("lever", ["grasp", "place", "grasp"]),
+    ("poke", ["grasp", "move-with-contact", "place", "grasp"]),
+    ("center_of_mass", ["grasp", "place"]),
+    ("slope_blocker", ["grasp", "place", "grasp", "place"])])
 def test_shipped_checkpoints_have_a_learned_sampler_for_every_step(mechanism, schemas):
     """The hook's pull and the edge's grasp were left to the generic samplers while self-play
-    kept fewer than 10 successes of them; a retrain that loses any step's model fails here."""
+    kept fewer than 10 successes of them, and slope_blocker's first three steps were fit on step
+    successes (its winners were below the bound of 40 then); a retrain that loses any step's
+    model, or fits one on anything but goal-reaching samples, fails here."""
     from learn.train import default_checkpoint, load_mechanism
 
     macro, samplers = load_mechanism(default_checkpoint(mechanism), mechanism)
     assert [step.schema for step in macro.steps] == schemas
+    meta = json.loads((default_checkpoint(mechanism) / "meta.json").read_text())
+    fit_on = {key: m["trained_on"] for key, m in meta["metrics"].items()}
+    assert len(fit_on) == len(schemas) and set(fit_on.values()) == {"winners"}, fit_on
     for k, step in enumerate(macro.steps):
         name = f"learned:{mechanism}/{k}"
         assert list(dict(step.samplers).values()) == [name], (k, step.samplers)
