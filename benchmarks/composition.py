@@ -75,6 +75,8 @@ def main(argv=None) -> int:
     p.add_argument("--budget", type=int, default=20_000)
     p.add_argument("--time-limit", type=float, default=1200.0, help="seconds per solve")
     p.add_argument("--no-gif", action="store_true")
+    p.add_argument("--out", type=Path, default=RESULTS / "composition.json",
+                   help="results file; its rows of tasks and modes not rerun are kept")
     args = p.parse_args(argv)
     enable_compilation_cache()
     cfg = PlannerConfig(particles=32, candidates=8, rounds=6, budget=args.budget,
@@ -83,8 +85,8 @@ def main(argv=None) -> int:
               "config": {k: v for k, v in vars(cfg).items() if k != "motion"},
               "note": "the config of the last run; each row's 'run' has its own settings",
               "basis_max_skeleton_length": BASIS_LENGTH}
-    out = RESULTS / "composition.json"
-    RESULTS.mkdir(parents=True, exist_ok=True)
+    out = args.out
+    out.parent.mkdir(parents=True, exist_ok=True)
     # rows of (task, mode) pairs not rerun now are kept from the last run, each with the
     # settings it was measured under
     run_info = {"date": header["date"], "budget": args.budget, "time_limit_s": args.time_limit,
@@ -110,7 +112,7 @@ def main(argv=None) -> int:
                 runs.append(row)
                 print(json.dumps({"task": task, "mode": mode, **row}), flush=True)
                 if row["success"] and not gif_done:
-                    d = RESULTS / "composition"
+                    d = out.parent / "composition"
                     d.mkdir(exist_ok=True)
                     render_replay(problem.scene, replay, d / f"{task}.gif", d / f"{task}.png",
                                   fps=10, width=320, height=240)

@@ -64,6 +64,10 @@ step to find some. It misses states with fewer: of 32 states of the lever's tipp
 (~0.5% valid) 32 draws passed 53%, 128 draws 97% (0.3 s and 1.0 s for the 32 states); but with
 128 the learned poke_slope_blocker solve at seed 0 kept cubes barely out of the tunnel, whose
 grasps then failed, and spent its 8,000 samples (with 32: solved at try 103)."""
+MAX_VARIANTS = 4
+"""Sampler variants of one skeleton (:func:`sampler_variants`) its tries rotate through."""
+SEGMENTATIONS = 256
+"""Operator sequences of a skeleton's basis steps looked at for its variants."""
 
 
 class Failure(enum.Enum):
@@ -187,25 +191,97 @@ def expand(op: GroundOp, macros: Mapping[str, Macro], basis: Mapping[str, Schema
     return out
 
 
+def _steps_of(op: GroundOp, macros: Mapping[str, Macro], basis: Mapping[str, Schema]
+              ) -> tuple[str, ...]:
+    return tuple(str(b) for b, _ in expand(op, macros, basis))
+
+
+def _steps_of_all(skel: Sequence[GroundOp], macros: Mapping[str, Macro],
+                  basis: Mapping[str, Schema]) -> tuple[str, ...]:
+    return tuple(b for o in skel for b in _steps_of(o, macros, basis))
+
+
+def _samplers_of(skel: Sequence[GroundOp], macros: Mapping[str, Macro],
+                 basis: Mapping[str, Schema]) -> tuple:
+    return tuple((str(op), tuple(sorted((k.value, v) for k, v in names.items())))
+                 for o in skel for op, names in expand(o, macros, basis))
+
+
+def by_basis_steps(ops: Sequence[GroundOp], macros: Mapping[str, Macro],
+                   basis: Mapping[str, Schema]) -> dict[tuple[str, ...], list[GroundOp]]:
+    """``ops`` keyed by the basis steps they expand to."""
+    out: dict[tuple[str, ...], list[GroundOp]] = {}
+    for o in ops:
+        out.setdefault(_steps_of(o, macros, basis), []).append(o)
+    return out
+
+
+def sampler_variants(skel: Sequence[GroundOp],
+                     by_steps: Mapping[tuple[str, ...], Sequence[GroundOp]],
+                     macros: Mapping[str, Macro], basis: Mapping[str, Schema],
+                     limit: int = MAX_VARIANTS) -> list[list[GroundOp]]:
+    """``skel`` and other operator sequences (``by_steps``, from
+    :func:`by_basis_steps`) of the same basis steps whose samplers differ: a hook's pull and a
+    poke's push are both grasp, move-with-contact and place, and only their learned samplers
+    tell them apart; an edge push followed by the lever's place and grasp covers a plain push
+    and a lever. ``skel`` and at most ``limit - 1`` others, the fewest steps left to generic
+    samplers first (none with more than ``skel`` leaves to them: generic candidates join every
+    learned step anyway), then the fewest operators, ``skel`` first among equals."""
+    target = _steps_of_all(skel, macros, basis)
+    starts: dict[str, list[tuple[tuple[str, ...], Sequence[GroundOp]]]] = {}
+    for sig, ops in by_steps.items():
+        if sig:
+            starts.setdefault(sig[0], []).append((sig, ops))
+    found: list[list[GroundOp]] = []
+
+    def cover(i: int, prefix: list[GroundOp]) -> None:
+        if len(found) >= SEGMENTATIONS:
+            return
+        if i == len(target):
+            found.append(list(prefix))
+            return
+        for sig, ops in sorted(starts.get(target[i], ()), key=lambda e: -len(e[0])):
+            if target[i:i + len(sig)] == sig:
+                for o in ops:
+                    cover(i + len(sig), prefix + [o])
+
+    cover(0, [])
+
+    def generic_steps(seq):
+        return sum(all(v == GENERIC for v in names.values())
+                   for o in seq for _, names in expand(o, macros, basis))
+
+    most, own = generic_steps(skel), _samplers_of(skel, macros, basis)
+    out, seen = [], {own}
+    for seq in sorted(found, key=lambda q: (generic_steps(q), len(q))):
+        sig = _samplers_of(seq, macros, basis)
+        if len(out) < limit - 1 and sig not in seen and generic_steps(seq) <= most:
+            seen.add(sig)
+            out.append(seq)
+    at = sum(generic_steps(q) < most or (generic_steps(q) == most and len(q) < len(skel))
+             for q in out)
+    return out[:at] + [list(skel)] + out[at:]
+
+
 def _distinct(gen, init: frozenset[Atom], macros: Mapping[str, Macro],
               basis: Mapping[str, Schema]):
     """The skeletons of ``gen`` worth a continuous search, judged on their basis steps: steps
-    and samplers different from every earlier skeleton's (a macro's prefix followed by its last
-    step is the macro itself), no step repeated back to back, and a step that changes no atom
-    followed by one that acts on what it moved (inside macros too). A return to an earlier
-    state is allowed here: putting a tool down between two mechanisms is a composition."""
+    different from every earlier skeleton's (a macro's prefix followed by its last step is the
+    macro itself; which samplers draw them does not count, :func:`sampler_variants` gives the
+    alternatives), no step repeated back to back, and a step that changes no atom followed by
+    one that acts on what it moved (inside macros too). A return to an earlier state is
+    allowed here: putting a tool down between two mechanisms is a composition."""
     from mjx_tamp.symbolic.search import movables
 
     seen = set()
     for skel in gen:
-        steps = [s for o in skel for s in expand(o, macros, basis)]
-        sig = tuple((str(op), tuple(sorted((k.value, v) for k, v in names.items())))
-                    for op, names in steps)
+        steps = [op for o in skel for op, _ in expand(o, macros, basis)]
+        sig = tuple(map(str, steps))
         if sig in seen:
             continue
         seen.add(sig)
         state, ok = init, True
-        for (op, _), (nxt, _) in zip(steps, steps[1:] + [(None, None)], strict=True):
+        for op, nxt in zip(steps, steps[1:] + [None], strict=True):
             after = op.apply(state)
             if nxt is not None and (str(nxt) == str(op) or (
                     after == state and not set(movables(op)) & set(nxt.args))):
@@ -365,24 +441,31 @@ class Planner:
         s0 = symbolic_state(atoms0)
         gen = _distinct(skeletons(s0, goal, ops, cfg.max_skeleton_length), s0, macro_map,
                         self.basis)
-        found: list = []
+        # Each found skeleton's tries take its sampler variants in turn.
+        by_steps = by_basis_steps(ops, macro_map, self.basis)
+        found: list[list[list[GroundOp]]] = []
+        uses: list[int] = []
         pool, j = cfg.max_skeletons, 0
         while True:
-            if j < len(found):
-                skel = found[j]
-            elif len(found) < pool and (skel := next(gen, None)) is not None:
-                found.append(skel)
-            elif found:
-                pool, j = len(found) + (cfg.max_skeletons if cfg.grow_skeletons else 0), 0
-                continue
-            else:
-                break
+            if j >= len(found):
+                if len(found) < pool and (skel := next(gen, None)) is not None:
+                    found.append(sampler_variants(skel, by_steps, macro_map, self.basis))
+                    uses.append(0)
+                elif found:
+                    pool, j = len(found) + (cfg.max_skeletons if cfg.grow_skeletons else 0), 0
+                    continue
+                else:
+                    break
+            variants = found[j]
+            skel = variants[uses[j] % len(variants)]
+            uses[j] += 1
             j += 1
             names = [str(o) for o in skel]
             tried.append(names)
             if progress:
-                progress(f"skeleton {found.index(skel) + 1} (try {len(tried)}): "
-                         f"{' -> '.join(names)}")
+                which = f", variant {(uses[j - 1] - 1) % len(variants) + 1} of {len(variants)}"
+                progress(f"skeleton {j} (try {len(tried)}{which if len(variants) > 1 else ''})"
+                         f": {' -> '.join(names)}")
             key, sub = jax.random.split(key)
             steps = [s for op in skel for s in expand(op, macro_map, self.basis)]
             stats: list[OpStats] = []

@@ -8,7 +8,14 @@ import pytest
 
 import envs
 from learn.library import mechanism_macros
-from mjx_tamp.planner import Planner, PlannerConfig, _distinct, expand
+from mjx_tamp.planner import (
+    Planner,
+    PlannerConfig,
+    _distinct,
+    by_basis_steps,
+    expand,
+    sampler_variants,
+)
 from mjx_tamp.playback import replay_plan
 from mjx_tamp.symbolic import (
     Pred,
@@ -75,7 +82,8 @@ def test_each_task_starts_where_no_single_mechanism_suffices(initial):
 
 def _compositions(p, macros, atoms):
     """(the distinct skeletons over the basis operators and ``macros`` with their parts, from
-    ``atoms`` to ``p``'s goal, shortest first, each with its basis steps; those macros)."""
+    ``atoms`` to ``p``'s goal, shortest first, each with its basis steps; those macros by name;
+    the ground operators)."""
     macros = list(macros) + [q for m in macros for q in macro_parts(m, BASIS)]
     table = {m.name: m for m in macros}
     ops = ground_all(list(BASIS.values()) + [m.to_schema(BASIS) for m in macros],
@@ -83,7 +91,7 @@ def _compositions(p, macros, atoms):
     init = symbolic_state(atoms)
     gen = ((s, [str(op) for o in s for op, _ in expand(o, table, BASIS)])
            for s in _distinct(skeletons(init, p.goal, ops, 4), init, table, BASIS))
-    return gen, macros
+    return gen, table, ops
 
 
 @pytest.mark.parametrize("name", envs.COMPOSITES)
@@ -91,7 +99,7 @@ def test_the_search_over_six_mechanisms_finds_the_composition(name, problems, in
     p = problems[name]
     macros, _ = mechanism_macros(name)
     assert {m.name for m in macros} == set(envs.ALL)
-    gen, _ = _compositions(p, macros, initial[name])
+    gen, _, _ = _compositions(p, macros, initial[name])
     found, steps = zip(*itertools.islice(gen, CONFIG.max_skeletons), strict=True)
     assert EXPECTED[name] in steps, "\n".join(" -> ".join(map(str, s)) for s in found)
     hit = found[steps.index(EXPECTED[name])]
@@ -99,15 +107,31 @@ def test_the_search_over_six_mechanisms_finds_the_composition(name, problems, in
     assert mechanisms, "the composition is made of the induced mechanisms"
 
 
-# poke_slope_blocker's composition ranks 25th of the skeletons over the learned mechanisms (their
-# samplers tell apart macros the generic ones merge), so the planner first tries it after ~50
-# others, and a try solves it 1 in 6 (2 of 12 continuous searches of it at seed 0); its solve
-# within 8,000 samples was luck, so its test searches the composition itself.
-SOLVED = tuple(n for n in envs.COMPOSITES if n != "poke_slope_blocker")
-COMPOSITION_TRIES = 12
+@pytest.mark.parametrize("learned", [False, True])
+def test_one_skeleton_carries_every_mechanism_with_its_steps(problems, initial, learned):
+    # the poke's push out of the tunnel and the hook's pull are the same basis steps: with
+    # learned samplers the composition's tries take both (the search once listed them as two
+    # skeletons, and reached the poke's 25th); with generic ones they are one and the same
+    name = "poke_slope_blocker"
+    p = problems[name]
+    gen, table, ops = _compositions(p, mechanism_macros(name, learned=learned)[0],
+                                    initial[name])
+    hit = next(s for s, steps in gen if steps == EXPECTED[name])
+    variants = sampler_variants(hit, by_basis_steps(ops, table, BASIS), table, BASIS)
+    for v in variants:
+        assert [str(op) for o in v for op, _ in expand(o, table, BASIS)] == EXPECTED[name]
+    if learned:
+        assert {"hook[:3]", "poke[:3]"} <= {v[0].schema.name for v in variants}, variants
+    else:
+        assert len(variants) == 1, variants
 
 
-def _check_plan(name, p, result):
+@pytest.mark.slow
+@pytest.mark.parametrize("name", envs.COMPOSITES)
+def test_a_composite_is_solved_with_learned_mechanisms_and_replays(name, problems):
+    p = problems[name]
+    macros, samplers = mechanism_macros(name, learned=True)
+    result = Planner(p.scene, CONFIG, samplers).solve(p.state, p.goal, macros)
     assert result.success, result.message
     assert [s.op for s in result.steps] == EXPECTED[name], result.skeleton
     learned = {s.sampler for s in result.steps} - {"generic"}
@@ -115,28 +139,3 @@ def _check_plan(name, p, result):
     replay = replay_plan(p.scene, p.state, result.steps)
     assert replay.reaches(p.goal), sorted(map(str, replay.atoms))
     assert np.isfinite(replay.end_state.qpos).all()
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("name", SOLVED)
-def test_a_composite_is_solved_with_learned_mechanisms_and_replays(name, problems):
-    p = problems[name]
-    macros, samplers = mechanism_macros(name, learned=True)
-    _check_plan(name, p, Planner(p.scene, CONFIG, samplers).solve(p.state, p.goal, macros))
-
-
-@pytest.mark.slow
-def test_the_learned_poke_slope_blocker_composition_is_solved_and_replays(problems, initial):
-    name = "poke_slope_blocker"
-    p = problems[name]
-    macros, samplers = mechanism_macros(name, learned=True)
-    gen, macros = _compositions(p, macros, initial[name])
-    hit = next(s for s, steps in gen
-               if s[0].schema.name.startswith("poke") and steps == EXPECTED[name])
-    planner = Planner(p.scene, CONFIG, samplers)
-    for attempt in range(COMPOSITION_TRIES):
-        result = planner.solve_skeleton(p.state, p.goal, hit, macros, attempt=attempt,
-                                        budget=1_000)
-        if result.success:
-            break
-    _check_plan(name, p, result)
