@@ -1,9 +1,11 @@
 """Bilevel search (Algorithm 2 of the seed), batched: skeletons x particle-based continuous search.
 
 The discrete level enumerates skeletons over basis operators and mechanism macros, shortest
-first (:func:`mjx_tamp.symbolic.skeletons`). For each skeleton, the continuous level keeps N
-particles (states). Per basis operator (a macro contributes its steps, with the samplers its
-steps name): the operator's samplers draw candidates for every particle, the cheap checks drop
+first (:func:`mjx_tamp.symbolic.skeletons`), one per sequence of basis steps: operators that
+expand to the same steps with other samplers are its variants, which its tries take in turn
+(:func:`sampler_variants`). For each skeleton, the continuous level keeps N particles
+(states). Per basis operator (a macro contributes its steps, with the samplers its steps
+name): the operator's samplers draw candidates for every particle, the cheap checks drop
 those without IK solutions or a collision-free approach (:mod:`mjx_tamp.actions`), the rest are
 simulated in one batched rollout, and the particles whose settled state shows the operator's
 effects (its add effects, the gripper state it predicts, a moved target for move-with-contact,
