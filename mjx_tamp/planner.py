@@ -210,16 +210,22 @@ def _samplers_of(skel: Sequence[GroundOp], macros: Mapping[str, Macro],
 
 
 def by_basis_steps(ops: Sequence[GroundOp], macros: Mapping[str, Macro],
-                   basis: Mapping[str, Schema]) -> dict[tuple[str, ...], list[GroundOp]]:
-    """``ops`` keyed by the basis steps they expand to."""
-    out: dict[tuple[str, ...], list[GroundOp]] = {}
+                   basis: Mapping[str, Schema]
+                   ) -> dict[str, list[tuple[tuple[str, ...], list[GroundOp]]]]:
+    """``ops`` grouped by the basis steps they expand to, the groups keyed by their first step,
+    the longest first."""
+    groups: dict[tuple[str, ...], list[GroundOp]] = {}
     for o in ops:
-        out.setdefault(_steps_of(o, macros, basis), []).append(o)
+        groups.setdefault(_steps_of(o, macros, basis), []).append(o)
+    out: dict[str, list[tuple[tuple[str, ...], list[GroundOp]]]] = {}
+    for sig, group in sorted(groups.items(), key=lambda e: -len(e[0])):
+        if sig:
+            out.setdefault(sig[0], []).append((sig, group))
     return out
 
 
 def sampler_variants(skel: Sequence[GroundOp],
-                     by_steps: Mapping[tuple[str, ...], Sequence[GroundOp]],
+                     by_steps: Mapping[str, Sequence[tuple[tuple[str, ...], Sequence[GroundOp]]]],
                      macros: Mapping[str, Macro], basis: Mapping[str, Schema],
                      limit: int = MAX_VARIANTS) -> list[list[GroundOp]]:
     """``skel`` and other operator sequences (``by_steps``, from
@@ -230,10 +236,6 @@ def sampler_variants(skel: Sequence[GroundOp],
     samplers first (none with more than ``skel`` leaves to them: generic candidates join every
     learned step anyway), then the fewest operators, ``skel`` first among equals."""
     target = _steps_of_all(skel, macros, basis)
-    starts: dict[str, list[tuple[tuple[str, ...], Sequence[GroundOp]]]] = {}
-    for sig, ops in by_steps.items():
-        if sig:
-            starts.setdefault(sig[0], []).append((sig, ops))
     found: list[list[GroundOp]] = []
 
     def cover(i: int, prefix: list[GroundOp]) -> None:
@@ -242,27 +244,28 @@ def sampler_variants(skel: Sequence[GroundOp],
         if i == len(target):
             found.append(list(prefix))
             return
-        for sig, ops in sorted(starts.get(target[i], ()), key=lambda e: -len(e[0])):
+        for sig, ops in by_steps.get(target[i], ()):
             if target[i:i + len(sig)] == sig:
                 for o in ops:
                     cover(i + len(sig), prefix + [o])
 
     cover(0, [])
 
-    def generic_steps(seq):
-        return sum(all(v == GENERIC for v in names.values())
-                   for o in seq for _, names in expand(o, macros, basis))
+    def rank(seq) -> tuple[int, int]:
+        generic = sum(all(v == GENERIC for v in names.values())
+                      for o in seq for _, names in expand(o, macros, basis))
+        return generic, len(seq)
 
-    most, own = generic_steps(skel), _samplers_of(skel, macros, basis)
-    out, seen = [], {own}
-    for seq in sorted(found, key=lambda q: (generic_steps(q), len(q))):
+    most = rank(skel)[0]
+    ranked = sorted(((rank(q), q) for q in found), key=lambda e: e[0])
+    others, seen = [], {_samplers_of(skel, macros, basis)}
+    for r, seq in ranked:
         sig = _samplers_of(seq, macros, basis)
-        if len(out) < limit - 1 and sig not in seen and generic_steps(seq) <= most:
+        if len(others) < limit - 1 and sig not in seen and r[0] <= most:
             seen.add(sig)
-            out.append(seq)
-    at = sum(generic_steps(q) < most or (generic_steps(q) == most and len(q) < len(skel))
-             for q in out)
-    return out[:at] + [list(skel)] + out[at:]
+            others.append(seq)
+    # a stable sort: ``skel``, listed first, stays before the others of its rank
+    return sorted([list(skel)] + others, key=rank)
 
 
 def _distinct(gen, init: frozenset[Atom], macros: Mapping[str, Macro],
@@ -458,16 +461,15 @@ class Planner:
                     continue
                 else:
                     break
-            variants = found[j]
-            skel = variants[uses[j] % len(variants)]
+            variants, v = found[j], uses[j] % len(found[j])
+            skel = variants[v]
             uses[j] += 1
             j += 1
             names = [str(o) for o in skel]
             tried.append(names)
             if progress:
-                which = f", variant {(uses[j - 1] - 1) % len(variants) + 1} of {len(variants)}"
-                progress(f"skeleton {j} (try {len(tried)}{which if len(variants) > 1 else ''})"
-                         f": {' -> '.join(names)}")
+                which = f", variant {v + 1} of {len(variants)}" if len(variants) > 1 else ""
+                progress(f"skeleton {j} (try {len(tried)}{which}): {' -> '.join(names)}")
             key, sub = jax.random.split(key)
             steps = [s for op in skel for s in expand(op, macro_map, self.basis)]
             stats: list[OpStats] = []
