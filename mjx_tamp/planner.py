@@ -2,15 +2,16 @@
 
 The discrete level enumerates skeletons over basis operators and mechanism macros, shortest
 first (:func:`mjx_tamp.symbolic.skeletons`), one per sequence of basis steps: operators that
-expand to the same steps with other samplers are its variants, which its tries take in turn
-(:func:`sampler_variants`). For each skeleton, the continuous level keeps N particles
-(states). Per basis operator (a macro contributes its steps, with the samplers its steps
-name): the operator's samplers draw candidates for every particle, the cheap checks drop
-those without IK solutions or a collision-free approach (:mod:`mjx_tamp.actions`), the rest are
-simulated in one batched rollout, and the particles whose settled state shows the operator's
-effects (its add effects, the gripper state it predicts, a moved target for move-with-contact,
-and, with the hand empty, no object left touching the hand, which might be propping it up) go
-on, resampled back to N. The first particle whose final state satisfies the goal is the plan.
+expand to the same steps with other samplers are its variants (:func:`sampler_variants`); each
+try of a skeleton takes the variant whose tries so far got furthest (:func:`success_estimate`).
+For each skeleton, the continuous level keeps N particles (states). Per basis operator (a macro
+contributes its steps, with the samplers its steps name): the operator's samplers draw
+candidates for every particle, the cheap checks drop those without IK solutions or a
+collision-free approach (:mod:`mjx_tamp.actions`), the rest are simulated in one batched
+rollout, and the particles whose settled state shows the operator's effects (its add effects,
+the gripper state it predicts, a moved target for move-with-contact, and, with the hand empty,
+no object left touching the hand, which might be propping it up) go on, resampled back to N. The
+first particle whose final state satisfies the goal is the plan.
 
 Every sampler call, cheap-check rejection and rollout is counted per operator and sampler, and
 the search stops when the sample budget (rolled-out samples) or the time limit is spent.
@@ -67,7 +68,7 @@ step to find some. It misses states with fewer: of 32 states of the lever's tipp
 128 the learned poke_slope_blocker solve at seed 0 kept cubes barely out of the tunnel, whose
 grasps then failed, and spent its 8,000 samples (with 32: solved at try 103)."""
 MAX_VARIANTS = 4
-"""Sampler variants of one skeleton (:func:`sampler_variants`) its tries rotate through."""
+"""Sampler variants of one skeleton (:func:`sampler_variants`) its tries choose from."""
 SEGMENTATIONS = 256
 """Operator sequences of a skeleton's basis steps looked at for its variants."""
 
@@ -268,6 +269,19 @@ def sampler_variants(skel: Sequence[GroundOp],
     return sorted([list(skel)] + others, key=rank)
 
 
+def success_estimate(tries: Sequence[Sequence[OpStats]], n_steps: int) -> float:
+    """One more try's chance of passing all ``n_steps`` steps, from the accounting of the tries
+    so far (each the :class:`OpStats` of the steps it reached): per step, (tries that passed it
+    + 1) / (tries that reached it + 2), multiplied. An untried variant scores 2^-n_steps; one
+    whose try failed at its first or second step scores less, one that passed at least two
+    steps more."""
+    est = 1.0
+    for k in range(n_steps):
+        reached = [t[k] for t in tries if len(t) > k]
+        est *= (sum(st.survived > 0 for st in reached) + 1) / (len(reached) + 2)
+    return est
+
+
 def _distinct(gen, init: frozenset[Atom], macros: Mapping[str, Macro],
               basis: Mapping[str, Schema]):
     """The skeletons of ``gen`` worth a continuous search, judged on their basis steps: steps
@@ -446,24 +460,30 @@ class Planner:
         s0 = symbolic_state(atoms0)
         gen = _distinct(skeletons(s0, goal, ops, cfg.max_skeleton_length), s0, macro_map,
                         self.basis)
-        # Each found skeleton's tries take its sampler variants in turn.
+        # Each try of a found skeleton takes the variant whose tries got furthest. (Taken in
+        # turn, a composition whose first try failed at its last step waited four rounds, the
+        # pool growing by max_skeletons each, for its next try with the same samplers: in 3 of
+        # 20 learned edge_lever solves, the budget ran out first, though that variant solved 3
+        # of 4 tries at one of those seeds.)
         by_steps = by_basis_steps(ops, macro_map, self.basis)
         found: list[list[list[GroundOp]]] = []
-        uses: list[int] = []
+        variant_tries: list[list[list[list[OpStats]]]] = []
         pool, j = cfg.max_skeletons, 0
         while True:
             if j >= len(found):
                 if len(found) < pool and (skel := next(gen, None)) is not None:
                     found.append(sampler_variants(skel, by_steps, macro_map, self.basis))
-                    uses.append(0)
+                    variant_tries.append([[] for _ in found[-1]])
                 elif found:
                     pool, j = len(found) + (cfg.max_skeletons if cfg.grow_skeletons else 0), 0
                     continue
                 else:
                     break
-            variants, v = found[j], uses[j] % len(found[j])
+            variants, per_variant = found[j], variant_tries[j]
+            n_steps = len(_steps_of_all(variants[0], macro_map, self.basis))
+            v = max(range(len(variants)),
+                    key=lambda i: (success_estimate(per_variant[i], n_steps), -i))
             skel = variants[v]
-            uses[j] += 1
             j += 1
             names = [str(o) for o in skel]
             tried.append(names)
@@ -474,6 +494,7 @@ class Planner:
             steps = [s for op in skel for s in expand(op, macro_map, self.basis)]
             stats: list[OpStats] = []
             accounting.append(stats)
+            per_variant[v].append(stats)
             out, rolled, why = self._continuous(sub, init, atoms0, goal, steps, counter, stats,
                                                 rolled, t0, progress)
             if out is not None:

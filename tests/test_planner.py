@@ -10,7 +10,7 @@ import pytest
 import envs
 from envs.macros import reference_macro
 from mjx_tamp.errors import ConfigError, PlanningError
-from mjx_tamp.planner import Failure, Planner, PlannerConfig
+from mjx_tamp.planner import Failure, OpStats, Planner, PlannerConfig, success_estimate
 from mjx_tamp.playback import replay_plan, stands_without_the_arm, without_the_arm
 from mjx_tamp.sim.state import State
 from mjx_tamp.symbolic import abstract, basis_schemas, ground_op, hand_empty, on
@@ -98,6 +98,23 @@ def test_a_skeletons_search_does_not_depend_on_samples_spent_before_it():
     assert runs[0].rolled_out == runs[1].rolled_out
     assert [s.values for s in runs[0].steps] == [s.values for s in runs[1].steps]
     assert runs[0].accounting[0][0].survived > 1  # so the resampling had a choice to make
+
+
+def _try(*survived):
+    return [OpStats(f"step{k}", "generic", survived=n) for k, n in enumerate(survived)]
+
+
+def test_a_skeletons_tries_keep_the_variant_that_got_furthest():
+    untried = success_estimate([], 4)
+    assert untried == pytest.approx(1 / 16)
+    # failed at its first or second step: another variant is worth a try first
+    assert success_estimate([_try(0)], 4) < untried
+    assert success_estimate([_try(5, 0)], 4) < untried
+    # failed at its third or last step: try it again
+    assert success_estimate([_try(5, 3, 0)], 4) > untried
+    assert success_estimate([_try(8, 4, 4, 0)], 4) > success_estimate([_try(8, 4, 0)], 4)
+    # ever more tries that fail at the last step wear it down below an untried variant
+    assert success_estimate([_try(8, 4, 4, 0)] * 12, 4) < untried
 
 
 def test_bad_input_is_refused():
