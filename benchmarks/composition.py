@@ -9,6 +9,8 @@ row), prints a table, and renders one solved plan per task as
 ``benchmarks/results/composition/<task>.gif``.
 
     python benchmarks/composition.py --seeds 2 --budget 8000     # about an hour on 2 cores
+    python benchmarks/composition.py --modes generic --first-seed 5 --seeds 5 --extend
+                                                # seeds 5-9 added to the rows' earlier seeds
 """
 
 from __future__ import annotations
@@ -71,13 +73,20 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--tasks", nargs="*", default=list(envs.COMPOSITES))
     p.add_argument("--modes", nargs="*", default=list(MODES), choices=MODES)
-    p.add_argument("--seeds", type=int, default=20)
+    p.add_argument("--seeds", type=int, default=20, help="how many seeds")
+    p.add_argument("--first-seed", type=int, default=0)
+    p.add_argument("--extend", action="store_true",
+                   help="add the runs to the file's rows of the same task and mode (a seed run "
+                        "again replaces its old run) instead of replacing the rows")
     p.add_argument("--budget", type=int, default=20_000)
     p.add_argument("--time-limit", type=float, default=1200.0, help="seconds per solve")
     p.add_argument("--no-gif", action="store_true")
     p.add_argument("--out", type=Path, default=RESULTS / "composition.json",
                    help="results file; its rows of tasks and modes not rerun are kept")
     args = p.parse_args(argv)
+    if args.seeds < 1 or args.first_seed < 0:
+        p.error(f"--seeds must be positive and --first-seed not negative, got {args.seeds} "
+                f"and {args.first_seed}")
     enable_compilation_cache()
     cfg = PlannerConfig(particles=32, candidates=8, rounds=6, budget=args.budget,
                         backend="mujoco", time_limit_s=args.time_limit)
@@ -89,8 +98,9 @@ def main(argv=None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     # rows of (task, mode) pairs not rerun now are kept from the last run, each with the
     # settings it was measured under
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
     run_info = {"date": header["date"], "budget": args.budget, "time_limit_s": args.time_limit,
-                "seeds": args.seeds}
+                "seeds": args.seeds, "first_seed": args.first_seed}
     old = []
     if out.exists():
         data = json.loads(out.read_text())
@@ -102,11 +112,12 @@ def main(argv=None) -> int:
             old.append(r)
     rerun = {(t, m) for t in args.tasks for m in args.modes}
     rows = [r for r in old if (r["task"], r["mode"]) not in rerun]
+    earlier = {(r["task"], r["mode"]): r for r in old if args.extend}
     for task in args.tasks:
         gif_done = args.no_gif
         for mode in args.modes:
             runs = []
-            for seed in range(args.seeds):
+            for seed in seeds:
                 problem = envs.make(task, None, seed)
                 row, replay = run(problem, mode, dataclasses.replace(cfg, seed=seed))
                 runs.append(row)
@@ -117,7 +128,13 @@ def main(argv=None) -> int:
                     render_replay(problem.scene, replay, d / f"{task}.gif", d / f"{task}.png",
                                   fps=10, width=320, height=240)
                     gif_done = True
-            rows.append({**summarise(task, mode, runs), "run": run_info})
+            info = run_info
+            if (task, mode) in earlier:
+                was = earlier[task, mode]
+                runs = sorted([r for r in was["runs"] if r["seed"] not in seeds] + runs,
+                              key=lambda r: r["seed"])
+                info = {**run_info, "extends": was["run"]}
+            rows.append({**summarise(task, mode, runs), "run": info})
             order = {(t, m): i for i, (t, m) in enumerate(
                 (t, m) for t in envs.COMPOSITES for m in MODES)}
             rows.sort(key=lambda r: order[r["task"], r["mode"]])
