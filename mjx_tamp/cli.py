@@ -119,29 +119,41 @@ def _cmd_solve(args: argparse.Namespace) -> int:
 
 def _cmd_probe(args: argparse.Namespace) -> int:
     import envs
+    from learn.library import mechanism_macros
     from mjx_tamp.planner import Planner, PlannerConfig
-    from mjx_tamp.probe import parse_steps, probe_steps, render_probe
+    from mjx_tamp.probe import parse_skeleton, parse_steps, probe_steps, render_probe
 
     if args.show < 0:
         raise MjxTampError(f"--show must be a non-negative integer, got {args.show}")
+    if args.sampler == "learned" and args.skeleton is None:
+        raise MjxTampError("--sampler learned needs --skeleton: the learned samplers belong to "
+                           "the mechanisms' macros, and bare basis steps have none")
     problem = envs.make(args.env, args.obj, args.seed)
-    steps = parse_steps(args.steps, problem.scene)
     config = PlannerConfig(particles=args.particles, candidates=args.draw,
                            backend=args.backend, seed=args.seed)
-    planner = Planner(problem.scene, config)
+    names = None
+    if args.skeleton is None:
+        steps, samplers = parse_steps(args.steps, problem.scene), None
+    else:
+        macros, samplers = mechanism_macros(args.env, args.sampler == "learned", args.draw)
+        expanded = parse_skeleton(args.skeleton, problem.scene, macros)
+        steps, names = [op for op, _ in expanded], [n for _, n in expanded]
+    planner = Planner(problem.scene, config, samplers)
     out = Path(args.out or Path("out") / f"probe_{args.env}_{problem.variant}_s{args.seed}")
     print(f"probing {args.env} (object {problem.variant}, seed {args.seed}): "
           f"{' -> '.join(map(str, steps))}")
-    probes = probe_steps(planner, problem.state, steps, args.seed, args.rollouts)
+    probes = probe_steps(planner, problem.state, steps, args.seed, args.rollouts, names)
     for pr in probes:
         st = pr.stats
-        print(f"  {pr.op}: {st['drawn']} drawn, {st['sampler_rejected']} invalid, "
+        which = "" if pr.sampler == "generic" else f" [{pr.sampler}]"
+        print(f"  {pr.op}{which}: {st['drawn']} drawn, {st['sampler_rejected']} invalid, "
               f"{st['ik_rejected']} no IK, {st['path_rejected']} path blocked, "
               f"{len(pr.outcomes)} rolled out, {pr.survived} survived")
         for outcome, count in sorted(Counter(pr.outcomes).items(), key=lambda kv: -kv[1]):
             print(f"    {count:4d}  {outcome}")
     out.mkdir(parents=True, exist_ok=True)
     record = {"env": args.env, "obj": problem.variant, "seed": args.seed,
+              "skeleton": args.skeleton, "sampler": args.sampler,
               "steps": [str(s) for s in steps], "config": {
                   "particles": args.particles, "draw": args.draw, "rollouts": args.rollouts},
               "probes": [pr.to_json() for pr in probes]}
@@ -188,17 +200,26 @@ def build_parser() -> argparse.ArgumentParser:
     pr = sub.add_parser("probe", help="roll out the candidates of given basis steps and say "
                                       "why each failed (JSON and a film strip)")
     pr.add_argument("env")
-    pr.add_argument("--steps", required=True,
-                    help="ground basis steps, e.g. 'grasp(spoon) move-with-contact(spoon, "
-                         "target, table)'; operators: grasp(o), place(o, s), "
-                         "move-with-contact(tool, target, s), push(target, s)")
+    what = pr.add_mutually_exclusive_group(required=True)
+    what.add_argument("--steps",
+                      help="ground basis steps, e.g. 'grasp(spoon) move-with-contact(spoon, "
+                           "target, table)'; operators: grasp(o), place(o, s), "
+                           "move-with-contact(tool, target, s), push(target, s)")
+    what.add_argument("--skeleton",
+                      help="a skeleton as the solver prints it, over basis operators and the "
+                           "environment's mechanisms (all six for a composite task) and their "
+                           "parts, e.g. 'poke[:3](wooden_stick, target, table) -> "
+                           "slope_blocker(wooden_stick, slope, target)'")
+    pr.add_argument("--sampler", choices=("generic", "learned"), default="generic",
+                    help="the mechanisms' samplers, with --skeleton (learned: the shipped "
+                         "checkpoints)")
     pr.add_argument("--obj", default=None)
     pr.add_argument("--seed", type=int, default=0)
     pr.add_argument("--particles", type=int, default=32)
     pr.add_argument("--draw", type=int, default=64, help="candidates drawn per particle")
     pr.add_argument("--rollouts", type=int, default=64, help="rolled out per step, at most")
     pr.add_argument("--show", type=int, default=6,
-                    help="the last step's rollouts filmed (0: no PNG)")
+                    help="the last probed step's rollouts filmed (0: no PNG)")
     pr.add_argument("--backend", choices=("auto", "mjx", "mujoco"), default="auto")
     pr.add_argument("--out", default=None)
     pr.set_defaults(func=_cmd_probe)

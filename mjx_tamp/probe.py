@@ -1,19 +1,20 @@
 """Why a step fails: roll out the candidates of a few basis steps and say what became of each.
 
 A solve that does not find a plan says at which operator its particles died, not why. The probe
-answers that for a sequence of ground basis steps (the steps of a mechanism, say): each step is
-run once as the planner runs it (the generic sampler of its slot, the cheap checks, one batched
-rollout, the planner's own tests of its effects and of what it must leave graspable), the
-survivors are carried to the next step, and every rolled-out candidate of the last step gets an
-outcome: ``survived``, the rollout's failure reason (``ARM_COLLISION``, ...), the first effect
-test it fails, or the object it left ungraspable. :func:`render_probe` films the first few.
+answers that for a sequence of ground basis steps (the steps of a mechanism, say, or of a
+skeleton the planner printed, :func:`parse_skeleton`): each step is run once as the planner runs
+it (the sampler its macro names for it, generic for a bare basis step, the cheap checks, one
+batched rollout, the planner's own tests of its effects and of what it must leave graspable),
+the survivors are carried to the next step, and every rolled-out candidate gets an outcome:
+``survived``, the rollout's failure reason (``ARM_COLLISION``, ...), the first effect test it
+fails, or the object it left ungraspable. :func:`render_probe` films the first few of a step.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import jax
@@ -21,11 +22,28 @@ import numpy as np
 
 from mjx_tamp.actions import slot_of
 from mjx_tamp.errors import ConfigError, UnknownNameError
-from mjx_tamp.planner import GENERIC, Planner, atoms_after, effects_failure, left_graspable
+from mjx_tamp.planner import (
+    GENERIC,
+    Planner,
+    atoms_after,
+    effects_failure,
+    expand,
+    left_graspable,
+)
 from mjx_tamp.samplers.base import SampleCounter
 from mjx_tamp.sim.rollout import Reason
 from mjx_tamp.sim.state import State
-from mjx_tamp.symbolic import GroundOp, basis_schemas, ground_op
+from mjx_tamp.symbolic import (
+    GroundOp,
+    Macro,
+    Schema,
+    SlotKind,
+    basis_schemas,
+    ground_all,
+    ground_op,
+    macro_parts,
+    object_types,
+)
 
 SURVIVED = "survived"
 
@@ -42,13 +60,15 @@ class StepProbe:
     moved_m: list[float]
     values: list[dict[str, list[float]]]
     call: object = dataclasses.field(default=None, repr=False)  # the rolled-out OperatorCall
+    sampler: str = GENERIC
 
     @property
     def survived(self) -> int:
         return self.outcomes.count(SURVIVED)
 
     def to_json(self) -> dict:
-        return {"op": self.op, "object": self.obj, **self.stats, "rolled_out": len(self.outcomes),
+        return {"op": self.op, "object": self.obj, "sampler": self.sampler, **self.stats,
+                "rolled_out": len(self.outcomes),
                 "survived": self.survived, "outcomes": dict(Counter(self.outcomes)),
                 "samples": [{"outcome": o, "moved_m": round(m, 4), "values": v}
                             for o, m, v in zip(self.outcomes, self.moved_m, self.values,
@@ -86,16 +106,53 @@ def parse_steps(text: str, scene) -> list[GroundOp]:
     return ops
 
 
+def parse_skeleton(text: str, scene, macros: Sequence[Macro],
+                   basis: Mapping[str, Schema] | None = None
+                   ) -> list[tuple[GroundOp, dict[SlotKind, str]]]:
+    """The basis steps, each with the sampler names its macro gives it, of a skeleton written as
+    the planner prints it (``"poke[:3](wooden_stick, target, table) -> slope_blocker(wooden_stick,
+    slope, target)"``) over the basis operators, ``macros`` and their parts."""
+    basis = basis or basis_schemas()
+    parts = list(macros) + [p for m in macros for p in macro_parts(m, basis)]
+    table = {m.name: m for m in parts}
+    schemas = {**basis, **{m.name: m.to_schema(basis) for m in parts}}
+    types = object_types(scene)
+    ops = {str(o): o for o in ground_all(list(schemas.values()), types)}
+    out = []
+    for item in (t.strip() for t in text.split("->")):
+        name, sep, after = item.partition("(")
+        args, close, rest = after.partition(")")
+        name = name.strip()
+        if not sep or not close or rest.strip() or not name:
+            raise ConfigError(f"a skeleton must read like 'hook[:3](l_stick, target, table) -> "
+                              f"place(target, block)', got {item!r} in {text!r}")
+        if name not in schemas:
+            raise UnknownNameError("operator", name, schemas)
+        key = f"{name}({', '.join(a.strip() for a in args.split(',') if a.strip())})"
+        if key not in ops:
+            params = ", ".join(f"{v} - {t.value}" for v, t in schemas[name].params)
+            of = "; ".join(f"{t.value}: {', '.join(types[t])}" for t in dict.fromkeys(
+                t for _, t in schemas[name].params))
+            raise ConfigError(f"{key} is not an operator of this scene: {name} takes ({params}) "
+                              f"({of})")
+        out += expand(ops[key], table, basis)
+    return out
+
+
 def _moved_object(op: GroundOp) -> str:
     return op.binding.get("?target", op.args[0])
 
 
 def probe_steps(planner: Planner, init: State, steps: Sequence[GroundOp], seed: int = 0,
-                candidates: int = 64) -> list[StepProbe]:
-    """Runs ``steps`` from ``init`` with the planner's particles and generic samplers, up to
-    ``candidates`` rollouts per step; stops after the first step that nothing survives."""
+                candidates: int = 64,
+                samplers: Sequence[Mapping[SlotKind, str]] | None = None) -> list[StepProbe]:
+    """Runs ``steps`` from ``init`` with the planner's particles, up to ``candidates`` rollouts
+    per step; stops after the first step that nothing survives. ``samplers``: per step, the
+    sampler names of its slots (as :func:`parse_skeleton` gives them; generic where absent)."""
     if candidates < 1:
         raise ConfigError(f"candidates must be a positive integer, got {candidates}")
+    if samplers is not None and len(samplers) != len(steps):
+        raise ConfigError(f"{len(samplers)} sampler choices for {len(steps)} steps")
     scene, n = planner.scene, planner.config.particles
     init = State(np.asarray(init.qpos, np.float64), np.asarray(init.qvel, np.float64))
     states = State(np.repeat(init.qpos[None], n, 0), np.repeat(init.qvel[None], n, 0))
@@ -104,13 +161,13 @@ def probe_steps(planner: Planner, init: State, steps: Sequence[GroundOp], seed: 
     out: list[StepProbe] = []
     for k, op in enumerate(steps):
         slot = slot_of(op)
+        sname, sampler = planner._samplers_for(dict(samplers[k]) if samplers else {}, slot)
         key, k_prop, k_grasp = jax.random.split(key, 3)
-        prop = planner.proposer.propose(k_prop, op, states,
-                                        {slot: planner.samplers[GENERIC][slot]},
-                                        SampleCounter(), candidates)
+        prop = planner.proposer.propose(k_prop, op, states, {slot: sampler}, SampleCounter(),
+                                        candidates)
         stats = dict(prop.stats)
         if prop.call is None:
-            out.append(StepProbe(str(op), _moved_object(op), stats, [], [], []))
+            out.append(StepProbe(str(op), _moved_object(op), stats, [], [], [], sampler=sname))
             break
         res = planner._rollout(scene, prop.call, planner.config.backend)
         end_q, end_v = np.asarray(res.state.qpos), np.asarray(res.state.qvel)
@@ -131,7 +188,7 @@ def probe_steps(planner: Planner, init: State, steps: Sequence[GroundOp], seed: 
                 outcomes[i] = f"left {' '.join(must)} ungraspable"
         values = [{kk: np.asarray(v[i]).round(4).tolist() for kk, v in prop.values.items()}
                   for i in range(len(parent))]
-        out.append(StepProbe(str(op), obj, stats, outcomes, moved, values, prop.call))
+        out.append(StepProbe(str(op), obj, stats, outcomes, moved, values, prop.call, sname))
         good = np.flatnonzero(np.array(outcomes) == SURVIVED)
         if len(good) == 0:
             break

@@ -52,3 +52,34 @@ def test_probe_bad_steps_are_clear_errors(steps, message, capsys):
     assert main(["probe", "poke", "--steps", steps]) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_probe_of_a_learned_skeleton_runs_its_steps_with_their_samplers(tmp_path):
+    """A skeleton as the solver prints it expands to its macro's basis steps, each probed with
+    the learned sampler the macro names for it."""
+    out = tmp_path / "poke"
+    code = main(["probe", "poke", "--skeleton", "poke[:3](wooden_stick, target, table)",
+                 "--sampler", "learned", "--show", "0", "--out", str(out), *SMALL])
+    rec = _record(out)
+    assert rec["steps"] == ["grasp(wooden_stick)", "move-with-contact(wooden_stick, target, table)",
+                            "place(wooden_stick, table)"]
+    probes = rec["probes"]
+    assert [p["sampler"] for p in probes] == [f"learned:poke/{k}" for k in range(len(probes))]
+    assert probes[0]["survived"] >= 1 and code == (0 if len(probes) == 3
+                                                   and probes[-1]["survived"] else 1)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--skeleton", "grab(wooden_stick)"], "unknown operator 'grab'; allowed: grasp, "
+                                           "move-with-contact, place, poke, poke[1:], poke[:3]"),
+    (["--skeleton", "poke(wooden_stick, target)"],
+     "poke(wooden_stick, target) is not an operator of this scene: poke takes (?tool - movable, "
+     "?target - movable, ?support - support) (movable: wooden_stick, target; support:"),
+    (["--skeleton", "poke[:3](wooden_stick, target, table) place(target, table)"],
+     "a skeleton must read like"),
+    (["--steps", "grasp(target)", "--sampler", "learned"], "--sampler learned needs --skeleton"),
+])
+def test_probe_bad_skeletons_are_clear_errors(args, message, capsys):
+    assert main(["probe", "poke", *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
