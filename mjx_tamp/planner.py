@@ -2,8 +2,9 @@
 
 The discrete level enumerates skeletons over basis operators and mechanism macros, shortest
 first (:func:`mjx_tamp.symbolic.skeletons`), one per sequence of basis steps: operators that
-expand to the same steps with other samplers are its variants (:func:`sampler_variants`); each
-try of a skeleton takes the variant whose tries so far got furthest (:func:`success_estimate`).
+expand to the same steps with other samplers are its variants (:func:`sampler_variants`); a
+try of a skeleton that failed at its last step is followed by one with the same variant, any
+other by the best of the others (:func:`next_variant`).
 For each skeleton, the continuous level keeps N particles (states). Per basis operator (a macro
 contributes its steps, with the samplers its steps name): the operator's samplers draw
 candidates for every particle, the cheap checks drop those without IK solutions or a
@@ -282,6 +283,18 @@ def success_estimate(tries: Sequence[Sequence[OpStats]], n_steps: int) -> float:
     return est
 
 
+def next_variant(tries: Sequence[Sequence[Sequence[OpStats]]], n_steps: int,
+                 last: int | None) -> int:
+    """The variant of a skeleton its next try takes, from each variant's tries so far
+    (``tries[i]``, as for :func:`success_estimate`) and the variant ``last`` tried (None before
+    the first try): ``last`` again if its try failed only at its last step; otherwise the
+    highest :func:`success_estimate` among the others, the lowest index among equals."""
+    if last is not None and len(tries[last][-1]) == n_steps:
+        return last
+    others = [i for i in range(len(tries)) if i != last] or [last]
+    return max(others, key=lambda i: (success_estimate(tries[i], n_steps), -i))
+
+
 def _distinct(gen, init: frozenset[Atom], macros: Mapping[str, Macro],
               basis: Mapping[str, Schema]):
     """The skeletons of ``gen`` worth a continuous search, judged on their basis steps: steps
@@ -460,20 +473,26 @@ class Planner:
         s0 = symbolic_state(atoms0)
         gen = _distinct(skeletons(s0, goal, ops, cfg.max_skeleton_length), s0, macro_map,
                         self.basis)
-        # Each try of a found skeleton takes the variant whose tries got furthest. (Taken in
+        # Each try of a found skeleton takes the variant of :func:`next_variant`: the same one
+        # after a try that failed at its last step, else the best of the others. (Taken in
         # turn, a composition whose first try failed at its last step waited four rounds, the
         # pool growing by max_skeletons each, for its next try with the same samplers: in 3 of
         # 20 learned edge_lever solves, the budget ran out first, though that variant solved 3
-        # of 4 tries at one of those seeds.)
+        # of 4 tries at one of those seeds. Always the best estimate, a variant that got far
+        # once kept every try while failing early: poke_slope_blocker seed 13 gave all 7 of
+        # its composition's tries to a hook pull that passed 2 of 7, not to the poke that
+        # reached the last step at 3 of 3 tries alone.)
         by_steps = by_basis_steps(ops, macro_map, self.basis)
         found: list[list[list[GroundOp]]] = []
         variant_tries: list[list[list[list[OpStats]]]] = []
+        last_variant: list[int | None] = []
         pool, j = cfg.max_skeletons, 0
         while True:
             if j >= len(found):
                 if len(found) < pool and (skel := next(gen, None)) is not None:
                     found.append(sampler_variants(skel, by_steps, macro_map, self.basis))
                     variant_tries.append([[] for _ in found[-1]])
+                    last_variant.append(None)
                 elif found:
                     pool, j = len(found) + (cfg.max_skeletons if cfg.grow_skeletons else 0), 0
                     continue
@@ -481,8 +500,8 @@ class Planner:
                     break
             variants, per_variant = found[j], variant_tries[j]
             n_steps = len(_steps_of_all(variants[0], macro_map, self.basis))
-            v = max(range(len(variants)),
-                    key=lambda i: (success_estimate(per_variant[i], n_steps), -i))
+            v = next_variant(per_variant, n_steps, last_variant[j])
+            last_variant[j] = v
             skel = variants[v]
             j += 1
             names = [str(o) for o in skel]

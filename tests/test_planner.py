@@ -10,7 +10,14 @@ import pytest
 import envs
 from envs.macros import reference_macro
 from mjx_tamp.errors import ConfigError, PlanningError
-from mjx_tamp.planner import Failure, OpStats, Planner, PlannerConfig, success_estimate
+from mjx_tamp.planner import (
+    Failure,
+    OpStats,
+    Planner,
+    PlannerConfig,
+    next_variant,
+    success_estimate,
+)
 from mjx_tamp.playback import replay_plan, stands_without_the_arm, without_the_arm
 from mjx_tamp.sim.state import State
 from mjx_tamp.symbolic import abstract, basis_schemas, ground_op, hand_empty, on
@@ -115,6 +122,19 @@ def test_a_skeletons_tries_keep_the_variant_that_got_furthest():
     assert success_estimate([_try(8, 4, 4, 0)], 4) > success_estimate([_try(8, 4, 0)], 4)
     # ever more tries that fail at the last step wear it down below an untried variant
     assert success_estimate([_try(8, 4, 4, 0)] * 12, 4) < untried
+
+
+def test_a_variant_keeps_the_next_try_only_after_failing_at_its_last_step():
+    assert next_variant([[], [], []], 4, None) == 0  # the first try: the skeleton as found
+    near_miss, early = _try(8, 4, 4, 0), _try(8, 0)
+    assert next_variant([[near_miss], [], []], 4, 0) == 0
+    # failed before its last step: the best of the others, even though its own estimate
+    # (it got far once) is higher than theirs
+    tries = [[near_miss, early], [], []]
+    assert success_estimate(tries[0], 4) > success_estimate([], 4)
+    assert next_variant(tries, 4, 0) == 1
+    assert next_variant([[near_miss, early], [early], []], 4, 1) == 0
+    assert next_variant([[early]], 4, 0) == 0  # a skeleton with one variant keeps it
 
 
 def test_bad_input_is_refused():
