@@ -112,7 +112,7 @@ def main(argv=None) -> int:
             old.append(r)
     rerun = {(t, m) for t in args.tasks for m in args.modes}
     rows = [r for r in old if (r["task"], r["mode"]) not in rerun]
-    earlier = {(r["task"], r["mode"]): r for r in old if args.extend}
+    earlier = {(r["task"], r["mode"]): r for r in old} if args.extend else {}
     for task in args.tasks:
         gif_done = args.no_gif
         for mode in args.modes:

@@ -195,6 +195,17 @@ def expand(op: GroundOp, macros: Mapping[str, Macro], basis: Mapping[str, Schema
     return out
 
 
+def ground_operators(scene: Scene, macros: Sequence[Macro], basis: Mapping[str, Schema],
+                     parts: bool = True) -> tuple[list[GroundOp], dict[str, Macro]]:
+    """The ground operators a solve in ``scene`` searches over: the basis operators and
+    ``macros``, with their parts (:func:`macro_parts`) unless ``parts`` is off; and those macros
+    by name, for :func:`expand`."""
+    if parts:
+        macros = list(macros) + [p for m in macros for p in macro_parts(m, basis)]
+    schemas = list(basis.values()) + [m.to_schema(basis) for m in macros]
+    return ground_all(schemas, object_types(scene)), {m.name: m for m in macros}
+
+
 def _steps_of(op: GroundOp, macros: Mapping[str, Macro], basis: Mapping[str, Schema]
               ) -> tuple[str, ...]:
     return tuple(str(b) for b, _ in expand(op, macros, basis))
@@ -455,11 +466,7 @@ class Planner:
             raise PlanningError(f"the initial state must have qpos ({self.scene.nq},), got "
                                 f"{init.qpos.shape}")
         atoms0 = self.initial_atoms(init)
-        if cfg.macro_parts:
-            macros = list(macros) + [p for m in macros for p in macro_parts(m, self.basis)]
-        macro_map = {m.name: m for m in macros}
-        schemas = list(self.basis.values()) + [m.to_schema(self.basis) for m in macros]
-        ops = ground_all(schemas, object_types(self.scene))
+        ops, macro_map = ground_operators(self.scene, macros, self.basis, cfg.macro_parts)
         counter = SampleCounter()
         key = jax.random.PRNGKey(cfg.seed)
         tried: list[list[str]] = []

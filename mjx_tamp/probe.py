@@ -28,6 +28,7 @@ from mjx_tamp.planner import (
     atoms_after,
     effects_failure,
     expand,
+    ground_operators,
     left_graspable,
 )
 from mjx_tamp.samplers.base import SampleCounter
@@ -39,9 +40,7 @@ from mjx_tamp.symbolic import (
     Schema,
     SlotKind,
     basis_schemas,
-    ground_all,
     ground_op,
-    macro_parts,
     object_types,
 )
 
@@ -113,11 +112,10 @@ def parse_skeleton(text: str, scene, macros: Sequence[Macro],
     the planner prints it (``"poke[:3](wooden_stick, target, table) -> slope_blocker(wooden_stick,
     slope, target)"``) over the basis operators, ``macros`` and their parts."""
     basis = basis or basis_schemas()
-    parts = list(macros) + [p for m in macros for p in macro_parts(m, basis)]
-    table = {m.name: m for m in parts}
-    schemas = {**basis, **{m.name: m.to_schema(basis) for m in parts}}
+    ground, table = ground_operators(scene, macros, basis)
+    ops = {str(o): o for o in ground}
+    schemas = {**basis, **{name: m.to_schema(basis) for name, m in table.items()}}
     types = object_types(scene)
-    ops = {str(o): o for o in ground_all(list(schemas.values()), types)}
     out = []
     for item in (t.strip() for t in text.split("->")):
         name, sep, after = item.partition("(")
@@ -144,15 +142,16 @@ def _moved_object(op: GroundOp) -> str:
 
 
 def probe_steps(planner: Planner, init: State, steps: Sequence[GroundOp], seed: int = 0,
-                candidates: int = 64,
-                samplers: Sequence[Mapping[SlotKind, str]] | None = None) -> list[StepProbe]:
+                candidates: int = 64, sampler_names: Sequence[Mapping[SlotKind, str]] | None = None
+                ) -> list[StepProbe]:
     """Runs ``steps`` from ``init`` with the planner's particles, up to ``candidates`` rollouts
-    per step; stops after the first step that nothing survives. ``samplers``: per step, the
-    sampler names of its slots (as :func:`parse_skeleton` gives them; generic where absent)."""
+    per step; stops after the first step that nothing survives. ``sampler_names``: per step,
+    the sampler names of its slots (as :func:`parse_skeleton` gives them; generic where
+    absent)."""
     if candidates < 1:
         raise ConfigError(f"candidates must be a positive integer, got {candidates}")
-    if samplers is not None and len(samplers) != len(steps):
-        raise ConfigError(f"{len(samplers)} sampler choices for {len(steps)} steps")
+    if sampler_names is not None and len(sampler_names) != len(steps):
+        raise ConfigError(f"{len(sampler_names)} sampler choices for {len(steps)} steps")
     scene, n = planner.scene, planner.config.particles
     init = State(np.asarray(init.qpos, np.float64), np.asarray(init.qvel, np.float64))
     states = State(np.repeat(init.qpos[None], n, 0), np.repeat(init.qvel[None], n, 0))
@@ -161,7 +160,8 @@ def probe_steps(planner: Planner, init: State, steps: Sequence[GroundOp], seed: 
     out: list[StepProbe] = []
     for k, op in enumerate(steps):
         slot = slot_of(op)
-        sname, sampler = planner._samplers_for(dict(samplers[k]) if samplers else {}, slot)
+        sname, sampler = planner._samplers_for(
+            dict(sampler_names[k]) if sampler_names else {}, slot)
         key, k_prop, k_grasp = jax.random.split(key, 3)
         prop = planner.proposer.propose(k_prop, op, states, {slot: sampler}, SampleCounter(),
                                         candidates)
