@@ -26,15 +26,9 @@ import numpy as np
 
 import envs
 from envs.macros import reference_macro
-from mjx_tamp.planner import Planner, PlannerConfig
+from mjx_tamp.planner import Planner, PlannerConfig, ground_operators
 from mjx_tamp.sim.cache import enable_compilation_cache
-from mjx_tamp.symbolic import (
-    basis_schemas,
-    ground_all,
-    object_types,
-    skeletons,
-    symbolic_state,
-)
+from mjx_tamp.symbolic import basis_schemas, skeletons, symbolic_state
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -53,9 +47,7 @@ def sequential(problem, mode: str, cfg: PlannerConfig, max_skeletons: int = 8) -
     macros = [reference_macro(problem.env)] if mode == "macro" else []
     one = dataclasses.replace(cfg, particles=1, candidates=1, rounds=1)
     planner = Planner(problem.scene, one)
-    basis = basis_schemas()
-    ops = ground_all(list(basis.values()) + [m.to_schema(basis) for m in macros],
-                     object_types(problem.scene))
+    ops, _ = ground_operators(problem.scene, macros, basis_schemas(), parts=False)
     init = symbolic_state(planner.initial_atoms(problem.state))
     skels = []
     for s in skeletons(init, problem.goal, ops, cfg.max_skeleton_length):
