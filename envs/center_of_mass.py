@@ -13,7 +13,10 @@ BLOCK_XY = (0.55, 0.2)
 # (where the abstraction would still read "on block") but falls off.
 BLOCK_HALF = (0.02, 0.02, 0.075)
 STAND_XY = (0.45, -0.22)
-STAND_HALF = (0.025, 0.025, 0.05)  # the object starts on this stand, overhanging it all round
+# The object starts on this stand, overhanging it all round. 12 cm tall: a hand closing
+# vertically on a thin object spans 10 cm below it (the hand is 20 cm along its fingers'
+# axis), so on a 10 cm stand no grasp of the 3 mm document cleared the table.
+STAND_HALF = (0.025, 0.025, 0.06)
 
 
 def pillar(name: str, half) -> Shape:

@@ -53,9 +53,9 @@ def caliper() -> Shape:
 
 
 def document() -> Shape:
-    """An A4 document in a stiff folder (3 mm)."""
+    """An A4 document in a stiff folder (3 mm): stiff contacts, or the fingers pass through."""
     return Shape("document", (box((0.1485, 0.105, 0.0015)),), mass=0.08, friction=0.5,
-                 rgba=PAPER)
+                 rgba=PAPER, contact_timeconst=0.01)
 
 
 def l_stick() -> Shape:

@@ -14,6 +14,9 @@ import mjx_tamp  # noqa: F401  (first: it chooses MuJoCo's GL backend)
 
 # isort: split
 
+import dataclasses
+
+import jax
 import mujoco
 import numpy as np
 import pytest
@@ -27,8 +30,10 @@ from envs import poke as poke_env
 from envs import slope_blocker as slope_env
 from envs.base import Problem
 from envs.edge import EDGE_Y
+from envs.objects import LIBRARY, document
 from mjx_tamp.errors import ConfigError, UnknownNameError
 from mjx_tamp.robot import panda
+from mjx_tamp.samplers.grasp import grasp_object
 from mjx_tamp.sim import State
 from mjx_tamp.symbolic import abstract, hand_empty, holding, on
 from mjx_tamp.symbolic.atoms import Pred
@@ -507,6 +512,64 @@ def test_center_of_mass_beyond_block_edge_falls(obj, offset):
     top = 2 * com_env.BLOCK_HALF[2]
     assert pos[2] < top - 0.02  # physically it has fallen off the top
     assert on(obj, "block") not in atoms_of(problem, data)
+
+
+def _close_on_document_edge(problem: Problem) -> tuple[mujoco.MjData, mujoco.MjData]:
+    """The open fingers straddle the document's overhang on its stand (closing vertically, the
+    TCP 2.5 cm inside an edge), close, then lift 5 cm: (data when closed, data when lifted)."""
+    pos, r = pose_of(problem, problem.state.qpos, "document")
+    edge = np.array([0.0, 0.025 - document().parts[0].size[1], 0.0])
+    inward = -r.apply(edge)
+    inward[2] = 0.0
+    inward /= np.linalg.norm(inward)
+    up = np.array([0.0, 0.0, 1.0])
+    target = np.eye(4)
+    target[:3, :3] = np.stack([np.cross(up, inward), up, inward], axis=1)
+    target[:3, 3] = pos + r.apply(edge)
+    q = solve_ik(target)
+    qpos = problem.state.qpos.copy()
+    qpos[problem.scene.arm_qpos_adr] = q
+    qpos[problem.scene.finger_qpos_adr] = panda.FINGER_TRAVEL
+    closed = simulate(problem, qpos, 0.6, arm=q, fingers=0.0)
+    target[2, 3] += 0.05
+    lift = solve_ik(target, q)
+    lifted = mujoco.MjData(problem.scene.model)
+    lifted.qpos[:], lifted.qvel[:], lifted.ctrl[:] = closed.qpos, closed.qvel, closed.ctrl
+    lifted.ctrl[:panda.N_ARM] = lift
+    for _ in range(200):
+        mujoco.mj_step(problem.scene.model, lifted)
+    return closed, lifted
+
+
+def test_center_of_mass_document_is_held_by_its_edge_and_lifted():
+    problem = envs.make("center_of_mass", "document", 0)
+    closed, lifted = _close_on_document_edge(problem)
+    assert closed.qpos[problem.scene.finger_qpos_adr].sum() > 1e-3  # closed on it
+    assert holding("document") in atoms_of(problem, closed)
+    z0 = pose_of(problem, problem.state.qpos, "document")[0][2]
+    assert pose_of(problem, lifted.qpos, "document")[0][2] > z0 + 0.04
+    assert holding("document") in atoms_of(problem, lifted)
+
+
+def test_center_of_mass_stand_is_tall_enough_for_a_vertical_grasp_of_the_document():
+    """The hand spans 10 cm below a vertical grasp: on a 10 cm stand none of the sampler's
+    grasps of the document cleared the table (0 of 2,048)."""
+    problem = envs.make("center_of_mass", "document", 0)
+    states = State(problem.state.qpos[None], problem.state.qvel[None])
+    valid = np.asarray(grasp_object(jax.random.PRNGKey(0), problem.scene, "document", states,
+                                    256).valid)
+    assert valid.sum() >= 10
+
+
+def test_document_without_its_stiff_contacts_lets_the_fingers_through(monkeypatch):
+    """Why the document has its own contact time constant: under MuJoCo's default the squeeze
+    presses the pads through the 3 mm sheet until they meet."""
+    soft = dataclasses.replace(document(), contact_timeconst=None)
+    monkeypatch.setitem(LIBRARY, "document", lambda: soft)
+    problem = envs.make("center_of_mass", "document", 0)
+    closed, _ = _close_on_document_edge(problem)
+    assert closed.qpos[problem.scene.finger_qpos_adr].sum() < 1e-3
+    assert holding("document") not in atoms_of(problem, closed)
 
 
 # --------------------------------------------------------------------------- slope + blocker

@@ -128,3 +128,5 @@ def test_bad_shapes_are_refused():
         Shape("x", (box((0.1, 0.1, 0.1)),), mass=0.0)
     with pytest.raises(ConfigError, match="at least one part"):
         Shape("x", (), mass=1.0)
+    with pytest.raises(ConfigError, match="contact_timeconst"):
+        Shape("x", (box((0.1, 0.1, 0.1)),), mass=1.0, contact_timeconst=0.0)

@@ -89,3 +89,19 @@ def test_bad_specs_are_refused():
         SimOptions(timestep=0.5)
     with pytest.raises(ConfigError, match="integrator"):
         SimOptions(integrator="rk4")
+    stiff = Shape("s", (box((0.1, 0.1, 0.0015)),), mass=0.1, contact_timeconst=0.004)
+    with pytest.raises(ConfigError, match="twice the timestep"):
+        SceneSpec(objects=(Placed("s", stiff, (0.5, 0, 0.0015)),))
+
+
+def test_a_shapes_own_contact_timeconst_outweighs_the_default():
+    stiff = Shape("s", (box((0.1, 0.1, 0.0015)),), mass=0.1, contact_timeconst=0.01)
+    plain = Shape("p", (box((0.02, 0.02, 0.02)),), mass=0.1)
+    scene = build_scene(SceneSpec(objects=(Placed("s", stiff, (0.5, 0, 0.0015)),
+                                           Placed("p", plain, (0.5, 0.3, 0.02)))))
+    m = scene.model
+    s_geom, p_geom = m.geom("s_g0").id, m.geom("p_g0").id
+    np.testing.assert_allclose(m.geom_solref[s_geom], [0.01, 1.0])
+    np.testing.assert_allclose(m.geom_solref[p_geom], [0.02, 1.0])  # MuJoCo's default
+    mix = m.geom_solmix[s_geom] / (m.geom_solmix[s_geom] + m.geom_solmix[p_geom])
+    assert mix > 0.99  # in a contact with the plain box, the stiff one's solref is used

@@ -162,6 +162,10 @@ class Shape:
     """A rigid object: a union of convex :class:`Part` pieces, a total mass (kg) and friction.
 
     Mass is spread over the pieces by volume. ``friction`` is MuJoCo's sliding coefficient.
+    ``contact_timeconst`` (s), when set, is the time constant of every contact this object makes
+    (MuJoCo's solref, over the other geom's): a thin object needs contacts stiffer than MuJoCo's
+    default 0.02 s, under which the gripper's squeeze pushes each finger pad about a millimetre
+    into what it holds, and the pads pass through a 3 mm sheet.
     """
 
     name: str
@@ -169,6 +173,7 @@ class Shape:
     mass: float
     friction: float = 0.6
     rgba: tuple[float, float, float, float] = (0.6, 0.6, 0.6, 1.0)
+    contact_timeconst: float | None = None
 
     def __post_init__(self):
         if not self.parts:
@@ -178,6 +183,9 @@ class Shape:
         if not 0 < self.friction < 5:
             raise ConfigError(f"shape {self.name!r}: friction must be in (0, 5), "
                               f"got {self.friction}")
+        if self.contact_timeconst is not None and not self.contact_timeconst > 0:
+            raise ConfigError(f"shape {self.name!r}: contact_timeconst must be positive "
+                              f"(seconds) or None, got {self.contact_timeconst}")
 
     @cached_property
     def meshes(self) -> tuple[trimesh.Trimesh, ...]:

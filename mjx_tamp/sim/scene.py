@@ -96,20 +96,33 @@ class SceneSpec:
                               f"than {sorted(reserved)}")
         if len(set(names)) != len(names):
             raise ConfigError(f"body names must be unique, got {names}")
+        least = 2 * self.options.timestep  # MuJoCo silently raises a smaller one to this
+        for p in self.objects + self.fixtures:
+            tc = p.shape.contact_timeconst
+            if tc is not None and tc < least:
+                raise ConfigError(f"{p.name}: contact_timeconst {tc} s is below twice the "
+                                  f"timestep ({least} s), the stiffest MuJoCo simulates")
 
 
 def _fmt(v) -> str:
     return " ".join(f"{x:.12g}" for x in np.asarray(v, dtype=float).ravel())
 
 
+SOLMIX_OWN = 1e3
+"""The solmix of a geom with its own contact time constant: its solref outweighs the other
+geom's (MuJoCo's default solmix of 1) in every contact it makes."""
+
+
 def _geoms_xml(p: Placed, contype: int, conaffinity: int, mesh_prefix: str) -> tuple[str, str]:
     """Geom elements for one body and the mesh assets they need."""
     assets, geoms = [], []
     rgba = _fmt(p.shape.rgba)
+    tc = p.shape.contact_timeconst
+    stiff = "" if tc is None else f' solref="{tc:.12g} 1" solmix="{SOLMIX_OWN:g}"'
     for k, part in enumerate(p.shape.parts):
         common = (f'name="{p.name}_g{k}" pos="{_fmt(part.pos)}" quat="{_fmt(part.quat)}" '
                   f'contype="{contype}" conaffinity="{conaffinity}" rgba="{rgba}" '
-                  f'friction="{p.shape.friction} 0.01 0.0001" mass="0"')
+                  f'friction="{p.shape.friction} 0.01 0.0001" mass="0"{stiff}')
         if part.kind is GeomKind.MESH:
             mesh = f"{mesh_prefix}{p.name}_m{k}"
             assets.append(f'<mesh name="{mesh}" vertex="{_fmt(part.vertices)}"/>')
