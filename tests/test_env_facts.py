@@ -532,13 +532,7 @@ def _close_on_document_edge(problem: Problem) -> tuple[mujoco.MjData, mujoco.MjD
     qpos[problem.scene.finger_qpos_adr] = panda.FINGER_TRAVEL
     closed = simulate(problem, qpos, 0.6, arm=q, fingers=0.0)
     target[2, 3] += 0.05
-    lift = solve_ik(target, q)
-    lifted = mujoco.MjData(problem.scene.model)
-    lifted.qpos[:], lifted.qvel[:], lifted.ctrl[:] = closed.qpos, closed.qvel, closed.ctrl
-    lifted.ctrl[:panda.N_ARM] = lift
-    for _ in range(200):
-        mujoco.mj_step(problem.scene.model, lifted)
-    return closed, lifted
+    return closed, simulate(problem, closed.qpos, 1.0, arm=solve_ik(target, q), fingers=0.0)
 
 
 def test_center_of_mass_document_is_held_by_its_edge_and_lifted():
