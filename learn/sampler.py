@@ -8,11 +8,12 @@ cheap checks (:mod:`mjx_tamp.samplers.checks`):
   stop on the object (:func:`checks.closing_width`), p1/p2 the finger contacts on the closing
   line (n1 = the TCP's y axis, n2 = -n1). Valid: the object lies between the fingers, the width
   is within the gripper's range, and :func:`checks.grasp_clear` (G's clearance and self tests).
-- PLACEMENT -> :class:`SurfaceParams`: the drawn pose in the support frame, moved along the
-  world z so that the held object's lowest surface point (p1, n1) rests on the top of the
-  support's convex pieces on that vertical line (p2, n2: the point and its face normal).
-  Valid: the line crosses the support, that face looks up (n2w . z > PLACE_NORMAL_Z), and
-  :func:`checks.points_clear` (P's penetration test).
+- PLACEMENT -> :class:`SurfaceParams`: the drawn pose in the support frame, lowered (or
+  raised) along the world z until it rests on the support: p1 (n1) is the held object's
+  surface point with the least height above the top of the support's convex pieces beneath
+  it, p2 (n2) that top point and its face normal. Valid: some surface point lies over the
+  support, that face looks up (n2w . z > PLACE_NORMAL_Z), and :func:`checks.points_clear`
+  (P's penetration test).
 - CONTACT -> :class:`SurfaceParams`: the drawn tool pose in the target frame, moved along the
   drawn push direction (n2_world = -push, world) to where it first touches the target
   (:func:`checks.first_touch`; unmoved if the line misses it); p2 the target point furthest
@@ -77,11 +78,20 @@ def _placement_checks(pose: Pose, held: SurfaceCloud, held_points: Array, suppor
         n = pose.pos.shape[0]
         sp_n = Pose(jnp.broadcast_to(sp.pos, (n, 3)), jnp.broadcast_to(sp.quat, (n, 4)))
         world = sp_n @ pose
-        low = jnp.argmin(checks.posed_points(world, held.points)[..., 2], -1)  # (n,)
-        p1, n1 = held.points[low], held.normals[low]
-        p1w = world.apply(p1)
-        z, n2w, crossed = checks.support_top(checks.world_planes(support_planes, sp), p1w[:, :2])
-        z = jnp.where(crossed, z, p1w[:, 2])
+        # Lowered straight down, the held object first touches the support at the point with
+        # the least height above the support's top beneath it; its lowest point overall may
+        # hang beside the support (the corner of a sheet centred on a small block always did).
+        pts = checks.posed_points(world, held.points)  # (n, S, 3)
+        s = pts.shape[1]
+        top, normals, over = checks.support_top(checks.world_planes(support_planes, sp),
+                                                pts[..., :2].reshape(-1, 2))
+        top, over = top.reshape(n, s), over.reshape(n, s)
+        low = jnp.argmin(jnp.where(over, pts[..., 2] - top, jnp.inf), -1)  # (n,)
+        row = jnp.arange(n)
+        crossed = over[row, low]
+        p1, n1, p1w = held.points[low], held.normals[low], pts[row, low]
+        n2w = normals.reshape(n, s, 3)[row, low]
+        z = jnp.where(crossed, top[row, low], p1w[:, 2])
         world = Pose(world.pos.at[:, 2].add(z - p1w[:, 2]), world.quat)
         p2w = p1w.at[:, 2].set(z)
         ok = crossed & (n2w[:, 2] > normal_z)

@@ -27,6 +27,7 @@ from mjx_tamp.samplers import (
     SampleCounter,
     Sampler,
     SamplerKind,
+    bodies,
 )
 from mjx_tamp.sim import State
 from mjx_tamp.symbolic import SlotKind
@@ -241,6 +242,31 @@ def test_decoders_accept_what_the_generic_samplers_find(hook):
     ok = np.asarray(d.valid)
     np.testing.assert_allclose(np.asarray(s.params.world.pos)[ok],
                                np.asarray(d.params.world.pos)[ok], atol=2e-4)
+
+
+def test_a_placement_centred_on_a_small_support_rests_on_it():
+    """Drawn flat over center_of_mass's 4 cm block, each object is lowered onto the block's
+    top. The decoder once took the held object's lowest point overall, a corner of the sheet
+    or a point of the plate's rim beside the block, and refused 2,044 of 2,560 learned draws
+    there (the centred ones among them)."""
+    rng = np.random.default_rng(0)
+    n = 64
+    for obj in ("document", "plate", "calculator"):
+        problem = envs.make("center_of_mass", obj, seed=0)
+        scene, qpos = problem.scene, np.asarray(problem.state.qpos)[None]
+        yaw = rng.uniform(-np.pi, np.pi, n)
+        quat = Rotation.from_euler("z", yaw[:, None]).as_quat()[:, [3, 0, 1, 2]]
+        pos = np.concatenate([rng.uniform(-0.015, 0.015, (n, 2)),
+                              rng.uniform(0.08, 0.12, (n, 1))], -1)  # block frame, above it
+        far = pos + [0.5, 0.0, 0.0]  # beside the block: nothing beneath to rest on
+        vec = features.pose_to_vector(np.concatenate([pos, far]), np.concatenate([quat, quat]))
+        d = decode_placements(scene, obj, "block", qpos, vec[None])
+        valid = np.asarray(d.valid)[0]
+        assert valid[:n].all() and not valid[n:].any(), (obj, valid[:n].mean(), valid[n:].mean())
+        # its lowest surface point on the block's top (4 cm x 4 cm, 7.5 cm above its centre)
+        bottom = np.asarray(bodies.body_cloud(scene, obj).points)[:, 2].min()
+        np.testing.assert_allclose(np.asarray(d.params.pose.pos)[0, :n, 2], 0.075 - bottom,
+                                   atol=1e-3)
 
 
 @pytest.mark.parametrize("kind", [SlotKind.PLACEMENT, SlotKind.CONTACT])
