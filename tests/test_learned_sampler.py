@@ -10,6 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import envs
+from envs.center_of_mass import BLOCK_HALF
 from learn import features, mdn, training
 from learn.features import FeatureSpec
 from learn.sampler import (
@@ -256,17 +257,18 @@ def test_a_placement_centred_on_a_small_support_rests_on_it():
         scene, qpos = problem.scene, np.asarray(problem.state.qpos)[None]
         yaw = rng.uniform(-np.pi, np.pi, n)
         quat = Rotation.from_euler("z", yaw[:, None]).as_quat()[:, [3, 0, 1, 2]]
-        pos = np.concatenate([rng.uniform(-0.015, 0.015, (n, 2)),
+        inside = 0.75 * BLOCK_HALF[0]
+        pos = np.concatenate([rng.uniform(-inside, inside, (n, 2)),
                               rng.uniform(0.08, 0.12, (n, 1))], -1)  # block frame, above it
         far = pos + [0.5, 0.0, 0.0]  # beside the block: nothing beneath to rest on
         vec = features.pose_to_vector(np.concatenate([pos, far]), np.concatenate([quat, quat]))
         d = decode_placements(scene, obj, "block", qpos, vec[None])
         valid = np.asarray(d.valid)[0]
         assert valid[:n].all() and not valid[n:].any(), (obj, valid[:n].mean(), valid[n:].mean())
-        # its lowest surface point on the block's top (4 cm x 4 cm, 7.5 cm above its centre)
+        # its lowest surface point on the block's top
         bottom = np.asarray(bodies.body_cloud(scene, obj).points)[:, 2].min()
-        np.testing.assert_allclose(np.asarray(d.params.pose.pos)[0, :n, 2], 0.075 - bottom,
-                                   atol=1e-3)
+        np.testing.assert_allclose(np.asarray(d.params.pose.pos)[0, :n, 2],
+                                   BLOCK_HALF[2] - bottom, atol=1e-3)
 
 
 @pytest.mark.parametrize("kind", [SlotKind.PLACEMENT, SlotKind.CONTACT])
