@@ -18,6 +18,7 @@ from learn.sampler import (
     decode_contacts,
     decode_grasps,
     decode_placements,
+    distinct_faces,
     training_pairs,
 )
 from mjx_tamp.errors import CheckpointError, ConfigError, UnknownNameError
@@ -269,6 +270,30 @@ def test_a_placement_centred_on_a_small_support_rests_on_it():
         bottom = np.asarray(bodies.body_cloud(scene, obj).points)[:, 2].min()
         np.testing.assert_allclose(np.asarray(d.params.pose.pos)[0, :n, 2],
                                    BLOCK_HALF[2] - bottom, atol=1e-3)
+
+
+def test_trimming_the_padded_face_planes_changes_no_placement():
+    """The slope's three pieces have different face counts, padded to 32 by repeating planes;
+    cut to the most any piece has, the decoder must rest every tilted draw at the same height
+    and keep the same ones. Cutting one face too many would lower draws through a piece."""
+    planes = bodies.hull_planes(bodies.body_shape(
+        envs.make("slope_blocker", "wooden_stick", seed=0).scene, "slope"))
+    counts = [len(np.unique(np.asarray(p), axis=0)) for p in planes]
+    assert len(set(counts)) > 1 or max(counts) < planes.shape[1], counts
+    assert distinct_faces(planes).shape[1] == max(counts)
+    problem = envs.make("slope_blocker", "wooden_stick", seed=0)
+    rng = np.random.default_rng(1)
+    n = 128
+    pos = rng.normal([0.0, 0.0, 0.05], [0.08, 0.08, 0.02], (n, 3))
+    quat = Rotation.from_euler("xyz", rng.normal(0, 0.4, (n, 3))).as_quat()[:, [3, 0, 1, 2]]
+    vec = features.pose_to_vector(pos, quat)[None]
+    qpos = np.asarray(problem.state.qpos)[None]
+    cut = decode_placements(problem.scene, "cube", "slope", qpos, vec)
+    full = decode_placements(problem.scene, "cube", "slope", qpos, vec, trim_faces=False)
+    assert 0.2 < np.asarray(cut.valid).mean() <= 1.0
+    np.testing.assert_array_equal(np.asarray(cut.valid), np.asarray(full.valid))
+    np.testing.assert_allclose(np.asarray(cut.params.world.pos), np.asarray(full.params.world.pos),
+                               atol=1e-6)
 
 
 @pytest.mark.parametrize("kind", [SlotKind.PLACEMENT, SlotKind.CONTACT])
