@@ -276,12 +276,11 @@ def test_trimming_the_padded_face_planes_changes_no_placement():
     """The slope's three pieces have different face counts, padded to 32 by repeating planes;
     cut to the most any piece has, the decoder must rest every tilted draw at the same height
     and keep the same ones. Cutting one face too many would lower draws through a piece."""
-    planes = bodies.hull_planes(bodies.body_shape(
-        envs.make("slope_blocker", "wooden_stick", seed=0).scene, "slope"))
+    problem = envs.make("slope_blocker", "wooden_stick", seed=0)
+    planes = bodies.hull_planes(bodies.body_shape(problem.scene, "slope"))
     counts = [len(np.unique(np.asarray(p), axis=0)) for p in planes]
     assert len(set(counts)) > 1 or max(counts) < planes.shape[1], counts
     assert distinct_faces(planes).shape[1] == max(counts)
-    problem = envs.make("slope_blocker", "wooden_stick", seed=0)
     rng = np.random.default_rng(1)
     n = 128
     pos = rng.normal([0.0, 0.0, 0.05], [0.08, 0.08, 0.02], (n, 3))
