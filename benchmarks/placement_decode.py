@@ -7,7 +7,7 @@ A learned placement is lowered onto its support until it first touches it: the d
 for the held object's surface point (of 2,048) with the least height above the support's top
 beneath it, testing every point against every face plane of every convex piece of the support.
 ``bodies.hull_planes`` pads each piece to 32 planes by repeating its own;
-``learn.sampler.distinct_faces`` cuts them to the most any piece has. Both run here on the same
+``bodies.distinct_faces`` cuts them to the most any piece has. Both run here on the same
 draws (8 states x ``--draws`` poses near the support, tilted by ~20 degrees), side by side in
 one process: the median time of warm calls, and whether the two agree (they must: repeated
 planes change no top). Writes ``benchmarks/results/placement_decode.json``.

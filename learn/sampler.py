@@ -70,15 +70,6 @@ def _grasp_checks(tcp: Pose, surface: Array, self_points: Array, obj_pose: Pose,
     return Samples(params, ok)
 
 
-def distinct_faces(planes: Array) -> Array:
-    """``planes`` (P, F, 4) cut to the most faces any piece has. :func:`bodies.hull_planes`
-    pads every piece to 32 planes by repeating its own, which changes no top or bottom but
-    made the first-touch search over a whole cloud 3.6-4.1x slower
-    (``benchmarks/placement_decode.py``)."""
-    eq = np.asarray(planes)
-    return jnp.asarray(eq[:, :max(len(np.unique(piece, axis=0)) for piece in eq)])
-
-
 @functools.partial(jax.jit, static_argnames=("normal_z", "tol"))
 def _placement_checks(pose: Pose, held: SurfaceCloud, held_points: Array, support_planes: Array,
                       support_pose: Pose, obstacles: bodies.Boxes, normal_z: float, tol: float
@@ -242,13 +233,14 @@ def decode_placements(scene: Scene, held: str, support: str, qpos: np.ndarray, v
                       tol: float = placement.PENETRATION_TOL, trim_faces: bool = True
                       ) -> Samples:
     """Placement vectors (B, n, 9) -> Samples(SurfaceParams (B, n), valid (B, n)).
-    ``trim_faces=False`` keeps the planes' padding (:func:`distinct_faces`), to measure it."""
+    ``trim_faces=False`` keeps the planes' padding (:func:`bodies.distinct_faces`), to
+    measure it."""
     pos, quat = features.vector_to_pose(vec)
     held_cloud = bodies.body_cloud(scene, held)
     planes = bodies.hull_planes(bodies.body_shape(scene, support))
     return _placement_checks(Pose(_f32(pos), _f32(quat)), held_cloud,
                              bodies.cloud_subset(held_cloud, placement.CHECK_POINTS),
-                             distinct_faces(planes) if trim_faces else planes,
+                             bodies.distinct_faces(planes) if trim_faces else planes,
                              bodies.body_poses(scene, support, qpos),
                              bodies.obstacle_boxes(scene, qpos, exclude=(held,)),
                              float(normal_z), float(tol))

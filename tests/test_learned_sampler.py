@@ -18,7 +18,6 @@ from learn.sampler import (
     decode_contacts,
     decode_grasps,
     decode_placements,
-    distinct_faces,
     training_pairs,
 )
 from mjx_tamp.errors import CheckpointError, ConfigError, UnknownNameError
@@ -280,7 +279,7 @@ def test_trimming_the_padded_face_planes_changes_no_placement():
     planes = bodies.hull_planes(bodies.body_shape(problem.scene, "slope"))
     counts = [len(np.unique(np.asarray(p), axis=0)) for p in planes]
     assert len(set(counts)) > 1 or max(counts) < planes.shape[1], counts
-    assert distinct_faces(planes).shape[1] == max(counts)
+    assert bodies.distinct_faces(planes).shape[1] == max(counts)
     rng = np.random.default_rng(1)
     n = 128
     pos = rng.normal([0.0, 0.0, 0.05], [0.08, 0.08, 0.02], (n, 3))
