@@ -19,8 +19,9 @@ Parameter vectors (P), in object-relative frames, rotations as 6D (the first two
 rotation matrix, continuous; decoded by Gram-Schmidt):
 - GRASP: the TCP pose in the object frame, position + 6D                            P = 9
 - PLACEMENT: the held object's pose in the support frame, position + 6D             P = 9
-- CONTACT: the tool (TCP for the gripper) pose in the target frame, position + 6D, and the
-  push direction in the target frame                                                P = 12
+- CONTACT: the tool (TCP for the gripper) pose in the target frame, position + 6D, the push
+  direction in the target frame and the push length (m)                             P = 13
+  (version 1 of the spec, still read, had no length: P = 12, the push sampler draws it)
 Everything is deterministic NumPy (float32 out).
 """
 
@@ -40,14 +41,15 @@ from mjx_tamp.samplers import bodies
 from mjx_tamp.sim.scene import GRIPPER, Scene
 
 SPEC_NAME = "shape-pose"
-SPEC_VERSION = 1
+SPEC_VERSION = 2
+READ_VERSIONS = (1, 2)
 SHAPE_DIM = 16
 POSE_DIM = 8
 REL_DIM = 9
 SLOTS = ("grasp", "placement", "contact")
 ROLES = {"grasp": ("object",), "placement": ("object", "support"),
          "contact": ("tool", "target", "support")}
-PARAM_DIM = {"grasp": REL_DIM, "placement": REL_DIM, "contact": REL_DIM + 3}
+PARAM_DIM = {"grasp": REL_DIM, "placement": REL_DIM, "contact": REL_DIM + 4}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,17 +62,17 @@ class FeatureSpec:
     cloud_points: int = bodies.CLOUD_POINTS
 
     def __post_init__(self):
-        if self.name != SPEC_NAME or self.version != SPEC_VERSION:
+        if self.name != SPEC_NAME or self.version not in READ_VERSIONS:
             raise CheckpointError(f"feature spec {self.name!r} version {self.version} is not "
-                                  f"known; this code computes {SPEC_NAME!r} version "
-                                  f"{SPEC_VERSION}")
+                                  f"known; this code computes {SPEC_NAME!r} versions "
+                                  f"{READ_VERSIONS}")
         if self.cloud_points < 64:
             raise ConfigError(f"cloud_points must be >= 64, got {self.cloud_points}")
 
     def to_dict(self) -> dict:
         return {"name": self.name, "version": self.version, "cloud_points": self.cloud_points,
                 "context_dim": {s: context_dim(s) for s in SLOTS},
-                "param_dim": dict(PARAM_DIM)}
+                "param_dim": {s: param_dim(s, self.version) for s in SLOTS}}
 
     @staticmethod
     def from_dict(d: Mapping) -> FeatureSpec:
@@ -101,8 +103,9 @@ def context_dim(kind) -> int:
             "contact": 3 * SHAPE_DIM + 2 * POSE_DIM + 2 * REL_DIM}[k]
 
 
-def param_dim(kind) -> int:
-    return PARAM_DIM[slot_name(kind)]
+def param_dim(kind, version: int = SPEC_VERSION) -> int:
+    k = slot_name(kind)
+    return PARAM_DIM[k] - (k == "contact" and version < 2)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -252,24 +255,34 @@ def encode_pose_values(values: np.ndarray) -> np.ndarray:
     return pose_to_vector(v[:, :3], q)
 
 
-def encode_contact(pos: np.ndarray, quat: np.ndarray, push_target: np.ndarray) -> np.ndarray:
-    """Tool pose in the target frame (N,) and push direction (N, 3) target frame -> (N, 12)."""
+def encode_contact(pos: np.ndarray, quat: np.ndarray, push_target: np.ndarray,
+                   distance: np.ndarray | None = None) -> np.ndarray:
+    """Tool pose in the target frame (N,), push direction (N, 3) target frame and push length
+    (N,) m -> (N, 13); without ``distance``, version 1's (N, 12)."""
     d = np.asarray(push_target, np.float64)
     d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
-    return np.concatenate([pose_to_vector(pos, quat), d], -1).astype(np.float32)
+    parts = [pose_to_vector(pos, quat), d]
+    if distance is not None:
+        parts.append(np.asarray(distance, np.float64).reshape(-1, 1))
+    return np.concatenate(parts, -1).astype(np.float32)
 
 
-def decode_contact(v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(N, 12) -> (pos (N, 3), quat (N, 4), unit push direction (N, 3)), target frame."""
+def decode_contact(v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(..., 13) (or version 1's (..., 12)) -> (pos (..., 3), quat (..., 4), unit push
+    direction (..., 3), push length (...) m, NaN for version 1), target frame."""
     v = np.asarray(v, np.float64)
+    if v.shape[-1] not in (12, 13):
+        raise ParameterError(f"contact vectors must have 12 or 13 numbers, got {v.shape}")
     pos, quat = vector_to_pose(v[..., :9])
     d = v[..., 9:12]
     d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
-    return pos, quat, d
+    length = v[..., 12] if v.shape[-1] == 13 else np.full(v.shape[:-1], np.nan)
+    return pos, quat, d, length
 
 
-def encode_values(kind, values: np.ndarray, target_quat: np.ndarray | None = None) -> np.ndarray:
-    """Planner-recorded slot values (N, ...) -> parameter vectors (N, P).
+def encode_values(kind, values: np.ndarray, target_quat: np.ndarray | None = None,
+                  version: int = SPEC_VERSION) -> np.ndarray:
+    """Planner-recorded slot values (N, ...) -> parameter vectors (N, P) of spec ``version``.
 
     grasp / placement: [pos (3), quat (4)]; contact: [pos (3), quat (4), push direction world
     (3), distance (1)], which needs the target's world orientation ``target_quat`` (N, 4) in
@@ -279,10 +292,11 @@ def encode_values(kind, values: np.ndarray, target_quat: np.ndarray | None = Non
     v = np.asarray(values, np.float64)
     if k != "contact":
         return encode_pose_values(v)
-    if v.ndim != 2 or v.shape[1] < 10:
-        raise ParameterError(f"contact values must have shape (N, >=10), got {v.shape}")
+    need = 11 if version >= 2 else 10
+    if v.ndim != 2 or v.shape[1] < need:
+        raise ParameterError(f"contact values must have shape (N, >={need}), got {v.shape}")
     if target_quat is None or np.shape(target_quat) != (len(v), 4):
         raise ParameterError("contact values need the target's orientation (N, 4) per value")
     push = np.einsum("nji,nj->ni", quat_to_matrix(target_quat), v[:, 7:10])
     q = v[:, 3:7] / np.maximum(np.linalg.norm(v[:, 3:7], axis=-1, keepdims=True), 1e-12)
-    return encode_contact(v[:, :3], q, push)
+    return encode_contact(v[:, :3], q, push, v[:, 10] if version >= 2 else None)

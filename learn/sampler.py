@@ -171,7 +171,7 @@ class LearnedSampler:
                               f"{features.ROLES[slot]}, got {roles}")
         object.__setattr__(self, "roles", roles)
         cfg = self.fitted.config
-        c, p = features.context_dim(slot), features.param_dim(slot)
+        c, p = features.context_dim(slot), features.param_dim(slot, self.spec.version)
         if (cfg.context_dim, cfg.param_dim) != (c, p):
             raise ConfigError(f"the model maps context {cfg.context_dim} -> params "
                               f"{cfg.param_dim}; the {slot} slot of feature spec "
@@ -249,15 +249,17 @@ def decode_placements(scene: Scene, held: str, support: str, qpos: np.ndarray, v
 def decode_contacts(scene: Scene, tool: str, target: str, support: str, qpos: np.ndarray,
                     vec: np.ndarray, perp_tol: float = contact.PERP_TOL,
                     tol: float = placement.PENETRATION_TOL) -> Samples:
-    """Contact vectors (B, n, 12) -> Samples(SurfaceParams (B, n), valid (B, n))."""
-    pos, quat, push = features.decode_contact(vec)
+    """Contact vectors (B, n, 13) (or version 1's 12) -> Samples(SurfaceParams (B, n), valid
+    (B, n)); the push length (NaN for version 1: the push sampler draws it) rides along."""
+    pos, quat, push, length = features.decode_contact(vec)
     ns = jnp.asarray(contact.support_normals(scene, target, support, qpos), jnp.float32)
     _, points, _ = contact.tool_geometry(scene, tool, ns)
-    return _contact_checks(Pose(_f32(pos), _f32(quat)), _f32(push), points,
-                           bodies.body_cloud(scene, target), bodies.body_poses(scene, target, qpos),
-                           bodies.hull_planes(scene.shape(target)), ns,
-                           bodies.obstacle_boxes(scene, qpos, exclude=(tool, target)),
-                           float(perp_tol), float(tol), contact.obstacle_tolerance(tool, tol))
+    out = _contact_checks(Pose(_f32(pos), _f32(quat)), _f32(push), points,
+                          bodies.body_cloud(scene, target), bodies.body_poses(scene, target, qpos),
+                          bodies.hull_planes(scene.shape(target)), ns,
+                          bodies.obstacle_boxes(scene, qpos, exclude=(tool, target)),
+                          float(perp_tol), float(tol), contact.obstacle_tolerance(tool, tol))
+    return Samples(dataclasses.replace(out.params, distance=_f32(length)), out.valid)
 
 
 def training_pairs(kind, scene: Scene, roles: Mapping[str, str], states: State | np.ndarray,
@@ -278,4 +280,4 @@ def training_pairs(kind, scene: Scene, roles: Mapping[str, str], states: State |
     target_quat = None
     if slot == "contact":
         target_quat = np.asarray(bodies.body_poses(scene, names["target"], qpos).quat)
-    return ctx, features.encode_values(slot, values, target_quat)
+    return ctx, features.encode_values(slot, values, target_quat, spec.version)

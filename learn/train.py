@@ -87,8 +87,8 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
                 f"{int(win.sum())} winners; training on {n} {label}")
             if n >= 10:
                 slot = d["slot"]
-                cfg = mdn.MDNConfig(context_dim(slot), param_dim(slot), config.components,
-                                    config.hidden)
+                cfg = mdn.MDNConfig(context_dim(slot), param_dim(slot, spec.version),
+                                    config.components, config.hidden)
                 fitted = fit(d["ctx"][use], d["par"][use], cfg, config.train)
                 key = f"{k}:{slot}"
                 models[key] = fitted
@@ -114,7 +114,8 @@ def load_mechanism(directory: str | Path, mechanism: str | None = None,
                    candidates: int = 8) -> tuple[Macro, dict]:
     """(macro naming its learned samplers, samplers {name: {SlotKind: Sampler}}) of a
     checkpoint, for :class:`mjx_tamp.planner.Planner`."""
-    spec = FeatureSpec()
+    meta = checkpoint.read_meta(Path(directory))
+    spec = FeatureSpec.from_dict(meta.get("feature_spec") or {})  # version 1 is still read
     models, meta = checkpoint.load(directory, mechanism, spec.to_dict())
     try:
         macro = macro_from_json(meta["macro"])

@@ -344,8 +344,9 @@ class Proposer:
         q_pre, ok_p = self._ik(k_ik, pre, q_now)
         lo, hi = m.push.distance
         cfg = dataclasses.replace(m.push, distance=(lo + m.backoff, hi + m.backoff))
+        chosen = None if params.distance is None else np.asarray(params.distance) + m.backoff
         push, ok_push = sample_push(k_push, q_pre, _pose_np(pre), direction, cfg,
-                                    self.scene.spec.robot_base)
+                                    self.scene.spec.robot_base, chosen)
         ok = ok_p & np.asarray(ok_push)
         q_push = np.clip(np.asarray(push.q, np.float64), *panda.JOINT_LIMITS.T)
         rel = np.concatenate([np.asarray(params.pose.pos), np.asarray(params.pose.quat),

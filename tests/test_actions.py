@@ -1,6 +1,8 @@
 """The proposer's cheap checks and programs: the span pre-check, the retreats of a gripper push
 and of a held tool's push."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -13,7 +15,7 @@ from mjx_tamp.robot import ik
 from mjx_tamp.robot.collision import collision_scene
 from mjx_tamp.robot.control import segment_times
 from mjx_tamp.samplers import ContactSampler, GraspSampler
-from mjx_tamp.samplers.base import SampleCounter
+from mjx_tamp.samplers.base import SampleCounter, Samples
 from mjx_tamp.sim.operators import Timing
 from mjx_tamp.sim.state import State
 from mjx_tamp.symbolic import SlotKind, basis_schemas, ground_op
@@ -85,6 +87,43 @@ def test_gripper_push_ends_backed_off_along_its_line(edge):
     assert np.all(along > -m.push_retreat - 0.025), along
     sideways = np.linalg.norm(step - along[:, None] * direction, axis=-1)
     assert np.all(sideways < 0.01), sideways
+
+
+@dataclasses.dataclass(frozen=True)
+class _FixedLength:
+    """C's contacts with the push length chosen (as a learned contact sampler chooses it)."""
+
+    length: float
+    base: ContactSampler = ContactSampler(n=64)
+    name: str = "fixed-length"
+
+    @property
+    def kind(self):
+        return self.base.kind
+
+    @property
+    def roles(self):
+        return self.base.roles
+
+    def __call__(self, key, scene, roles, states):
+        s = self.base(key, scene, roles, states)
+        return Samples(dataclasses.replace(s.params, distance=jnp.full(s.valid.shape,
+                                                                       self.length)), s.valid)
+
+
+def test_a_push_length_chosen_with_the_contact_is_the_one_pushed(edge):
+    """Where the contact sampler gives the push length, the push line is that long (the
+    recorded value's last number, which self-play learns from); else it is drawn."""
+    problem, proposer = edge
+    op = ground_op(basis_schemas()["push"], ("plate", "table"))
+    lengths = []
+    for sampler in (_FixedLength(0.17), ContactSampler(n=64)):
+        prop = proposer.propose(jax.random.PRNGKey(1), op, _states(problem, 8),
+                                {SlotKind.CONTACT: sampler}, SampleCounter(), 8)
+        assert prop.call is not None, prop.stats
+        lengths.append(prop.values["contact"][:, 10])
+    np.testing.assert_allclose(lengths[0], 0.17, atol=1e-5)
+    assert np.ptp(lengths[1]) > 0.02, lengths[1]
 
 
 def test_a_held_tools_push_goes_back_along_its_line_to_where_it_began():

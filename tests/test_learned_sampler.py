@@ -20,7 +20,7 @@ from learn.sampler import (
     decode_placements,
     training_pairs,
 )
-from mjx_tamp.errors import CheckpointError, ConfigError, UnknownNameError
+from mjx_tamp.errors import CheckpointError, ConfigError, ParameterError, UnknownNameError
 from mjx_tamp.samplers import (
     ContactSampler,
     GraspSampler,
@@ -75,14 +75,22 @@ def test_slot_values_round_trip():
     _, target_q = random_poses(50, seed=3)
     push = np.random.default_rng(4).normal(size=(50, 3))
     push /= np.linalg.norm(push, axis=-1, keepdims=True)
-    rec = np.concatenate([values, push, np.full((50, 1), 0.1)], -1)
+    length = np.random.default_rng(5).uniform(0.05, 0.25, (50, 1))
+    rec = np.concatenate([values, push, length], -1)
     v = features.encode_values(SlotKind.CONTACT, rec, target_q)
-    assert v.shape == (50, 12)
-    p2, q2, d = features.decode_contact(v)
+    assert v.shape == (50, 13)
+    p2, q2, d, dist = features.decode_contact(v)
     np.testing.assert_allclose(p2, pos, atol=1e-6)
     np.testing.assert_allclose(same_rotation(q2, quat), 1.0, atol=1e-6)
     world = np.einsum("nij,nj->ni", features.quat_to_matrix(target_q), d)
     np.testing.assert_allclose(world, push, atol=1e-6)
+    np.testing.assert_allclose(dist, length[:, 0], atol=1e-6)
+    # version 1 had no push length: 12 numbers, the length left to the push sampler (NaN)
+    v1 = features.encode_values(SlotKind.CONTACT, rec, target_q, version=1)
+    np.testing.assert_array_equal(v1, v[:, :12])
+    assert np.all(np.isnan(features.decode_contact(v1)[3]))
+    with pytest.raises(ParameterError):
+        features.decode_contact(v[:, :11])
 
 
 def test_feature_spec_is_versioned():
@@ -90,6 +98,11 @@ def test_feature_spec_is_versioned():
     d = spec.to_dict()
     assert FeatureSpec.from_dict(d) == spec
     assert d["context_dim"] == {"grasp": 24, "placement": 58, "contact": 82}
+    assert d["param_dim"]["contact"] == 13
+    old = FeatureSpec(version=1).to_dict()  # the shipped checkpoints of session 22 and before
+    assert old["param_dim"]["contact"] == 12 and FeatureSpec.from_dict(old).version == 1
+    with pytest.raises(CheckpointError):
+        FeatureSpec.from_dict({**old, "param_dim": d["param_dim"]})
     with pytest.raises(CheckpointError):
         FeatureSpec.from_dict({**d, "version": 99})
     with pytest.raises(CheckpointError):
@@ -226,9 +239,13 @@ def test_decoders_accept_what_the_generic_samplers_find(hook):
     v = np.asarray(c.valid)
     vec = features.encode_contact(np.asarray(c.params.pose.pos).reshape(-1, 3),
                                   np.asarray(c.params.pose.quat).reshape(-1, 4),
-                                  -np.asarray(c.params.n2).reshape(-1, 3)).reshape(2, 256, 12)
+                                  -np.asarray(c.params.n2).reshape(-1, 3),
+                                  np.full(512, 0.1)).reshape(2, 256, 13)
     d = decode_contacts(edge.scene, "gripper", "document", "table", np.asarray(es.qpos), vec)
     assert v.sum() > 10 and np.asarray(d.valid)[v].mean() >= 0.9
+    # C leaves the push length to the push sampler; a decoded contact carries its own
+    assert np.all(np.isnan(np.asarray(c.params.distance)))
+    np.testing.assert_allclose(np.asarray(d.params.distance), 0.1, atol=1e-6)
     np.testing.assert_allclose(np.asarray(d.params.n2_world)[v], np.asarray(c.params.n2_world)[v],
                                atol=1e-4)
     # along the push line the decoder puts the tool where it touches: a few millimetres from

@@ -448,6 +448,15 @@ def test_push_keeps_the_tcp_on_the_straight_line():
     assert np.all(np.diff(along[valid], axis=1) > 0)
     np.testing.assert_allclose(tcp[valid][..., :3, :3], np.broadcast_to(
         down, tcp[valid][..., :3, :3].shape), atol=0.02)
+    # a length chosen with the contact (a learned one) is kept, clipped to the range; NaN
+    # leaves the draw to the push sampler
+    chosen = np.where(np.arange(b) % 2 == 0, np.nan, np.linspace(0.0, 0.4, b))
+    again, _ = sample_push(jax.random.PRNGKey(1), q0, start, direction, distance=chosen)
+    d2 = np.asarray(again.distance)
+    np.testing.assert_allclose(d2[1::2], np.clip(chosen[1::2], 0.05, 0.25), atol=1e-6)
+    np.testing.assert_allclose(d2[::2], d[::2], atol=1e-6)
+    with pytest.raises(ParameterError):
+        sample_push(jax.random.PRNGKey(1), q0, start, direction, distance=chosen[:3])
 
 
 def test_reachable_grasps_narrow_the_mask_to_ik_solutions(hook):

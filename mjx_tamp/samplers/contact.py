@@ -111,6 +111,7 @@ def sample_contacts(key: Array, tool: SurfaceCloud, tool_points: Array, target: 
     params, clear = jax.lax.map(one, (jax.random.split(key, target_pose.pos.shape[0]),
                                       target_pose, support_normal, obstacles, downs))
     perp = jnp.abs(jnp.sum(params.n2_world * support_normal[:, None], -1)) <= lim
+    params = dataclasses.replace(params, distance=jnp.full(clear.shape, jnp.nan))
     return Samples(params, clear & perp)
 
 

@@ -45,7 +45,9 @@ CHECK_POINTS = 256
 class SurfaceParams:
     """Candidates of P and C: ``pose`` Pose (B, N) of the moved body in the other body's frame;
     ``world`` Pose (B, N) of the moved body in the world; ``p1``, ``n1`` (B, N, 3) in the moved
-    body's frame; ``p2``, ``n2`` (B, N, 3) in the other body's frame; ``n2_world`` (B, N, 3)."""
+    body's frame; ``p2``, ``n2`` (B, N, 3) in the other body's frame; ``n2_world`` (B, N, 3).
+    ``distance`` (B, N): for C, the push length (m) chosen with the contact, NaN where the push
+    sampler draws it; None for P."""
 
     pose: Pose
     world: Pose
@@ -54,6 +56,7 @@ class SurfaceParams:
     p2: Array
     n2: Array
     n2_world: Array
+    distance: Array | None = None
 
 
 def place_transform(p1, n1, p2, n2, angle) -> Pose:

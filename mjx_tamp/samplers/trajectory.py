@@ -88,11 +88,12 @@ def _follow(q0: Array, start: Array, rot: Array, direction: Array, distance: Arr
 
 
 def sample_push(key: Array, q_start, tcp_start: Pose, direction, config: PushConfig = PushConfig(),
-                base_pos=(0.0, 0.0, 0.0)) -> tuple[PushTrajectory, Array]:
+                base_pos=(0.0, 0.0, 0.0), distance=None) -> tuple[PushTrajectory, Array]:
     """Straight pushes for B starts: ``q_start`` (B, 7) joint configurations at (or near) the
-    TCP poses ``tcp_start`` (Pose (B,)), unit ``direction`` (B, 3) world. Returns
-    (PushTrajectory, valid (B,)). Raises :class:`ParameterError` on bad shapes or non-unit
-    directions."""
+    TCP poses ``tcp_start`` (Pose (B,)), unit ``direction`` (B, 3) world. Lengths are drawn
+    from ``config.distance``, except where ``distance`` (B,) gives a finite one (clipped to
+    that range). Returns (PushTrajectory, valid (B,)). Raises :class:`ParameterError` on bad
+    shapes or non-unit directions."""
     q0 = jnp.asarray(q_start, jnp.float32)
     if q0.ndim != 2 or q0.shape[1] != panda.N_ARM or q0.shape[0] == 0:
         raise ParameterError(f"q_start must have shape (B>=1, 7), got {tuple(q0.shape)}")
@@ -103,6 +104,11 @@ def sample_push(key: Array, q_start, tcp_start: Pose, direction, config: PushCon
                              f"{d.shape} and {tuple(tcp_start.pos.shape)}")
     lo, hi = config.distance
     dist = jax.random.uniform(key, (b,), minval=lo, maxval=hi)
+    if distance is not None:
+        given = jnp.asarray(distance, jnp.float32)
+        if given.shape != (b,):
+            raise ParameterError(f"distance must have shape ({b},), got {tuple(given.shape)}")
+        dist = jnp.where(jnp.isfinite(given), jnp.clip(given, lo, hi), dist)
     return _follow(q0, jnp.asarray(tcp_start.pos, jnp.float32),
                    quat_to_matrix(jnp.asarray(tcp_start.quat, jnp.float32)),
                    jnp.asarray(d, jnp.float32), dist, jnp.asarray(base_pos, jnp.float32),
