@@ -12,6 +12,8 @@ search would need, from the per-step yields (:func:`one_at_a_time`).
     python benchmarks/learned_vs_generic.py --mechanisms hook --seeds 20
     python benchmarks/learned_vs_generic.py --mechanisms poke --append   # add rows to the file
     python benchmarks/learned_vs_generic.py --combine a.json b.json      # merge runs' files
+    python benchmarks/learned_vs_generic.py --mechanisms edge --seeds 10 \
+        --reuse-generic results/learned_vs_generic.json   # a retrained checkpoint, learned side
 
 The file's header lists every run that wrote into it (its command line, seeds, particles,
 budget and time limit); a row is kept per (mechanism, split), a later run's replacing an
@@ -128,6 +130,30 @@ def read_results(path: Path) -> tuple[list[dict], dict[tuple[str, str], dict]]:
                          f"({type(e).__name__}: {e})") from None
 
 
+def stored_generic(path: Path, args) -> dict:
+    """The rows of result file ``path``, refused unless every run that wrote it used this
+    run's budget, particles and time limit."""
+    runs, rows = read_results(path)
+    for r in runs:
+        if (r.get("budget"), r.get("particles"), r.get("time_limit_s")) != (
+                args.budget, args.particles, args.time_limit):
+            raise SystemExit(f"learned_vs_generic: {path} was measured with budget "
+                             f"{r.get('budget')}, {r.get('particles')} particles and a "
+                             f"{r.get('time_limit_s')} s limit, not {args.budget}, "
+                             f"{args.particles} and {args.time_limit}")
+    return rows
+
+
+def reused(rows: dict, mech: str, split: str, objects, seeds, path: Path) -> list[dict]:
+    """The stored generic runs of (mech, split) on ``objects`` x ``seeds``, in that order."""
+    have = {(r["obj"], r["seed"]): r for r in rows.get((mech, split), {}).get("generic_runs", [])}
+    missing = [(o, s) for o in objects for s in seeds if (o, s) not in have]
+    if missing:
+        raise SystemExit(f"learned_vs_generic: {path} has no generic run of {mech} ({split}) "
+                         f"for {len(missing)} instances, e.g. {missing[0]}")
+    return [have[(o, s)] for o in objects for s in seeds]
+
+
 def write_results(path: Path, runs: list[dict], rows: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps([{"header": {"runs": runs}}, *rows.values()], indent=1))
@@ -187,6 +213,10 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=RESULTS / "learned_vs_generic.json")
     p.add_argument("--append", action="store_true",
                    help="merge into --out: keep its rows and runs, replace those re-measured")
+    p.add_argument("--reuse-generic", type=Path, default=None, metavar="FILE",
+                   help="take the generic runs from this result file instead of running them "
+                        "(when only the learned samplers changed); each instance must be there "
+                        "under the same budget, particles and time limit; the header names it")
     p.add_argument("--combine", type=Path, nargs="+", default=None,
                    help="run nothing: write the rows and runs of these result files into --out")
     args = p.parse_args(argv)
@@ -205,6 +235,10 @@ def main(argv=None) -> int:
               "time_limit_s": args.time_limit,
               "command": " ".join(["python benchmarks/learned_vs_generic.py", *argv]),
               "mechanisms": args.mechanisms}
+    stored = None
+    if args.reuse_generic is not None:
+        stored = stored_generic(args.reuse_generic, args)
+        header["generic_runs_from"] = str(args.reuse_generic)
     runs, rows = read_results(args.out) if args.append and args.out.exists() else ([], {})
     runs = runs + [header]
     for mech in args.mechanisms:
@@ -226,7 +260,11 @@ def main(argv=None) -> int:
                     seeds=sp_seeds, objects=tuple(x for x in objs if x != o))), data_dir=data)
                 splits.append((f"held_out_object:{o}", [o], ck))
         for split, objects, ck in splits:
-            generic = evaluate(mech, objects, seeds, cfg, reference_macro(mech), None, "generic")
+            if stored is None:
+                generic = evaluate(mech, objects, seeds, cfg, reference_macro(mech), None,
+                                   "generic")
+            else:
+                generic = reused(stored, mech, split, objects, seeds, args.reuse_generic)
             macro, samplers = load_mechanism(ck, mech, cfg.candidates)
             learned = evaluate(mech, objects, seeds, cfg, macro, samplers, "learned")
             gs, gm, g1 = summary(generic)
