@@ -292,11 +292,12 @@ def encode_values(kind, values: np.ndarray, target_quat: np.ndarray | None = Non
     v = np.asarray(values, np.float64)
     if k != "contact":
         return encode_pose_values(v)
-    need = 11 if version >= 2 else 10
+    with_length = version >= 2
+    need = 11 if with_length else 10
     if v.ndim != 2 or v.shape[1] < need:
         raise ParameterError(f"contact values must have shape (N, >={need}), got {v.shape}")
     if target_quat is None or np.shape(target_quat) != (len(v), 4):
         raise ParameterError("contact values need the target's orientation (N, 4) per value")
     push = np.einsum("nji,nj->ni", quat_to_matrix(target_quat), v[:, 7:10])
     q = v[:, 3:7] / np.maximum(np.linalg.norm(v[:, 3:7], axis=-1, keepdims=True), 1e-12)
-    return encode_contact(v[:, :3], q, push, v[:, 10] if version >= 2 else None)
+    return encode_contact(v[:, :3], q, push, v[:, 10] if with_length else None)

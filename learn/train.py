@@ -114,9 +114,8 @@ def load_mechanism(directory: str | Path, mechanism: str | None = None,
                    candidates: int = 8) -> tuple[Macro, dict]:
     """(macro naming its learned samplers, samplers {name: {SlotKind: Sampler}}) of a
     checkpoint, for :class:`mjx_tamp.planner.Planner`."""
-    meta = checkpoint.read_meta(Path(directory))
+    models, meta = checkpoint.load(directory, mechanism)
     spec = FeatureSpec.from_dict(meta.get("feature_spec") or {})  # version 1 is still read
-    models, meta = checkpoint.load(directory, mechanism, spec.to_dict())
     try:
         macro = macro_from_json(meta["macro"])
     except (KeyError, MjxTampError) as exc:
