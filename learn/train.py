@@ -23,7 +23,7 @@ from learn.features import FeatureSpec, context_dim, param_dim
 from learn.induction import induce, macro_from_json, macro_to_json
 from learn.sampler import LearnedSampler
 from learn.training import TrainConfig, fit
-from mjx_tamp.errors import CheckpointError, MjxTampError
+from mjx_tamp.errors import CheckpointError, ConfigError, MjxTampError
 from mjx_tamp.sim.recording import Recording
 from mjx_tamp.symbolic import Macro, SlotKind, Step
 
@@ -124,7 +124,12 @@ def load_mechanism(directory: str | Path, mechanism: str | None = None,
     for key, fitted in models.items():
         k, slot = key.split(":")
         name = learned_name(meta["mechanism"], int(k))
-        samplers[name] = {SlotKind(slot): LearnedSampler(slot, fitted, spec, name, candidates)}
+        try:
+            sampler = LearnedSampler(slot, fitted, spec, name, candidates)
+        except ConfigError as exc:  # weights of another spec version, or a hand-edited meta
+            raise CheckpointError(f"{directory}: model {key!r} does not fit the checkpoint's "
+                                  f"feature spec version {spec.version} ({exc})") from exc
+        samplers[name] = {SlotKind(slot): sampler}
     return macro, samplers
 
 

@@ -79,6 +79,27 @@ def test_bad_checkpoints_are_refused(fitted, tmp_path):
         checkpoint.load(ck)
 
 
+def test_a_shipped_checkpoint_with_a_changed_meta_is_refused(tmp_path):
+    """load_mechanism checks the mechanism it was asked for, and that every model fits the
+    feature spec the checkpoint records: the edge's contact model is 13 wide (spec version 2),
+    so a meta claiming version 1 (12-wide contacts) must be refused, not sampled from."""
+    import shutil
+
+    from learn.train import default_checkpoint, load_mechanism
+
+    ck = tmp_path / "edge"
+    shutil.copytree(default_checkpoint("edge"), ck)
+    with pytest.raises(CheckpointError, match="mechanism 'edge', not 'hook'"):
+        load_mechanism(ck, "hook")
+    meta = json.loads((ck / "meta.json").read_text())
+    meta["feature_spec"] = {**meta["feature_spec"], "version": 1,
+                            "param_dim": {**meta["feature_spec"]["param_dim"], "contact": 12}}
+    (ck / "meta.json").write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match="does not fit the checkpoint's feature spec "
+                                              "version 1"):
+        load_mechanism(ck, "edge")
+
+
 def test_training_refuses_bad_data():
     with pytest.raises(ConfigError, match="at least 10"):
         fit(np.zeros((3, 1)), np.zeros((3, 2)), mdn.MDNConfig(1, 2))
