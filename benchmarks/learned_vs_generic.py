@@ -2,7 +2,9 @@
 
 Per mechanism, on held-out seeds (never used in self-play), the planner runs the mechanism's
 macro once with the generic samplers and once with the learned ones from a checkpoint; with
-``--loo`` it also trains with each object held out in turn and evaluates on that object.
+``--loo`` it also trains with each object held out in turn and evaluates on that object (an
+object the shipped checkpoint was not trained on, such as every hook tool but the l_stick, is
+evaluated with the shipped checkpoint, without retraining).
 Writes ``benchmarks/results/learned_vs_generic.json`` (after every split, so an interrupted run
 keeps what it measured), prints a table, and draws the per-sampler breakdown (like the seed's
 Fig. 9) to ``learned_vs_generic_<mechanism>.png``. Besides samples to the first solution (which
@@ -34,7 +36,7 @@ from pathlib import Path
 
 import envs
 from envs.macros import reference_macro
-from learn import selfplay
+from learn import checkpoint, selfplay
 from learn.train import LearnConfig, default_checkpoint, load_mechanism, train_mechanism
 from mjx_tamp.planner import Planner, PlannerConfig
 from mjx_tamp.sim.cache import enable_compilation_cache
@@ -57,6 +59,12 @@ def evaluate(mechanism, objects, seeds, cfg, macro, samplers, label) -> list[dic
                          "drawn": {k: v["candidates"] for k, v in r.sampler_counts.items()},
                          "step_yield": step_yields(r.accounting)})
     return runs
+
+
+def trained_objects(checkpoint_dir: Path, objects) -> tuple[str, ...]:
+    """The objects a checkpoint's self-play used (its meta lists none when it used them all)."""
+    meta = checkpoint.read_meta(checkpoint_dir)
+    return tuple(meta.get("selfplay", {}).get("objects") or objects)
 
 
 def pooled(per_step: list) -> list[list[int]]:
@@ -205,6 +213,10 @@ def main(argv=None) -> int:
                    help="self-play datasets of the leave-one-object-out checkpoints, one folder "
                         "per mechanism (resumable: a dataset collected by learn.train with the "
                         "same settings is reused instance by instance)")
+    p.add_argument("--loo-procedural", type=int, default=0, metavar="SEEDS",
+                   help="also train each leave-one-object-out checkpoint on this many instances "
+                        "of the mechanism's procedural objects (each a new shape; the edge's "
+                        "random_flat)")
     p.add_argument("--loo-only", action="store_true",
                    help="skip the held-out-seeds split (with --loo)")
     p.add_argument("--objects", nargs="*", default=None,
@@ -254,12 +266,20 @@ def main(argv=None) -> int:
             # collected once and each split trains on the instances of the other objects
             data = args.loo_data / mech
             sp_seeds = tuple(range(100, 100 + args.loo_seeds))
+            shipped = trained_objects(default_checkpoint(mech), objs)
             for o in evaluated:
+                if o not in shipped:  # the shipped checkpoint never saw it: no retraining
+                    splits.append((f"held_out_object:{o}", [o], default_checkpoint(mech)))
+                    continue
                 ck = Path(tempfile.mkdtemp()) / mech
+                extra = envs.training_variants(mech) if args.loo_procedural else ()
                 train_mechanism(mech, ck, LearnConfig(selfplay=selfplay.SelfPlayConfig(
-                    seeds=sp_seeds, objects=tuple(x for x in objs if x != o))), data_dir=data)
+                    seeds=sp_seeds, objects=tuple(x for x in objs if x != o) + extra,
+                    procedural_seeds=tuple(range(100, 100 + args.loo_procedural)))),
+                    data_dir=data)
                 splits.append((f"held_out_object:{o}", [o], ck))
         for split, objects, ck in splits:
+            trained_on = sorted(trained_objects(ck, objs))
             if stored is None:
                 generic = evaluate(mech, objects, seeds, cfg, reference_macro(mech), None,
                                    "generic")
@@ -273,7 +293,8 @@ def main(argv=None) -> int:
                    "n_instances": len(generic), "generic_success": gs,
                    "generic_median_samples": gm, "learned_success": ls,
                    "learned_median_samples": lm, "generic_one_at_a_time": g1,
-                   "learned_one_at_a_time": l1, "generic_runs": generic, "learned_runs": learned}
+                   "learned_one_at_a_time": l1, "trained_on": trained_on,
+                   "generic_runs": generic, "learned_runs": learned}
             rows[(mech, split)] = row
             if split == "held_out_seeds":
                 plot(mech, generic, learned, plot_path(args.out, mech))

@@ -136,6 +136,8 @@ class MechanismEnv(abc.ABC):
 
     name: ClassVar[str]
     variants: ClassVar[tuple[str, ...]]
+    training_variants: ClassVar[tuple[str, ...]] = ()
+    """Procedural objects for self-play only (a new shape for every seed), never evaluated on."""
     variant_role: ClassVar[str]
     description: ClassVar[str]
 
@@ -150,14 +152,15 @@ class MechanismEnv(abc.ABC):
     def make(self, obj: str | None = None, seed: int = 0, config: EnvConfig | None = None
              ) -> Problem:
         variant = check_choice(f"object for environment {self.name!r}",
-                               obj if obj is not None else self.variants[0], self.variants)
+                               obj if obj is not None else self.variants[0],
+                               self.variants + self.training_variants)
         seed = check_seed(seed)
         config = config or self.default_config()
         lay = self.layout(variant, config)
         rng = np.random.default_rng(seed)
         placed, nominal, canonical = [], {}, {}
         for s in lay.slots:
-            shape = make_object(s.model)
+            shape = make_object(s.model, seed)
             jx, jy = s.jitter_xy if s.jitter_xy is not None else (config.jitter_xy,) * 2
             jyaw = s.jitter_yaw if s.jitter_yaw is not None else config.jitter_yaw
             dx, dy = rng.uniform(-jx, jx), rng.uniform(-jy, jy)

@@ -19,6 +19,7 @@ def edge_config() -> EnvConfig:
 class EdgeEnv(MechanismEnv):
     name = "edge"
     variants = ("plate", "calculator", "caliper", "document")
+    training_variants = ("random_flat",)
     variant_role = "target"
     description = "push a flat object to overhang the table edge, then grasp the overhang"
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjx_tamp.errors import UnknownNameError
+from mjx_tamp.errors import ConfigError, UnknownNameError
 from mjx_tamp.geometry import Shape, box, convex, frustum_vertices, prism_vertices
 
 WOOD = (0.72, 0.53, 0.32, 1.0)
@@ -158,10 +158,36 @@ LIBRARY = {
 }
 
 
-def make_object(name: str) -> Shape:
-    """The object model ``name``; raises :class:`UnknownNameError` listing the models."""
+def random_flat(rng: np.random.Generator) -> Shape:
+    """A flat object of random outline for the edge's self-play: a rectangle (8-30 cm by 8-21
+    cm), a disc or an ellipse (12-24 cm across), 6-16 mm thick, 80-400 g. Trained on these as
+    well as on the named targets, an edge sampler has seen outlines beyond the few it is
+    evaluated on, so a held-out target is nearer to something it was trained on."""
+    half_h = rng.uniform(0.003, 0.008)
+    mass, friction = rng.uniform(0.08, 0.4), rng.uniform(0.45, 0.65)
+    if rng.uniform() < 0.5:
+        hx, hy = rng.uniform(0.04, 0.15), rng.uniform(0.04, 0.105)
+        part = box((max(hx, hy), min(hx, hy), half_h))
+    else:
+        part = convex(prism_vertices(rng.uniform(0.06, 0.12), half_h, 16,
+                                     scale_xy=(1.0, rng.uniform(0.6, 1.0))))
+    return Shape("random_flat", (part,), mass=mass, friction=friction, rgba=PLASTIC)
+
+
+PROCEDURAL = {"random_flat": random_flat}
+"""Object models drawn anew for every seed (training objects; no two instances alike)."""
+
+
+def make_object(name: str, seed: int | None = None) -> Shape:
+    """The object model ``name`` (a procedural one is drawn from ``seed``); raises
+    :class:`UnknownNameError` listing the models."""
+    if name in PROCEDURAL:
+        if seed is None:
+            raise ConfigError(f"object model {name!r} is drawn anew for every instance: it "
+                              f"needs a seed")
+        return PROCEDURAL[name](np.random.default_rng([seed, 0x5A9E]))
     if name not in LIBRARY:
-        raise UnknownNameError("object model", name, LIBRARY)
+        raise UnknownNameError("object model", name, {**LIBRARY, **PROCEDURAL})
     return LIBRARY[name]()
 
 

@@ -37,6 +37,11 @@ def variants(name: str) -> tuple[str, ...]:
     return get(name).variants
 
 
+def training_variants(name: str) -> tuple[str, ...]:
+    """Procedural objects that self-play may train on besides :func:`variants`."""
+    return get(name).training_variants
+
+
 def make(name: str, obj: str | None = None, seed: int = 0, config: EnvConfig | None = None
          ) -> Problem:
     """A randomised instance of environment ``name`` with object variant ``obj`` (default: the

@@ -30,6 +30,9 @@ from mjx_tamp.symbolic import Macro, basis_schemas, ground_op
 class SelfPlayConfig:
     seeds: tuple[int, ...] = tuple(range(100, 112))
     objects: tuple[str, ...] = ()  # training variants; default: all of the environment's
+    procedural_seeds: tuple[int, ...] = ()
+    """Seeds of the procedural objects among ``objects`` (each seed is a new shape, so they
+    may want more than the named objects' ``seeds``); default: ``seeds``."""
     planner: PlannerConfig = PlannerConfig(particles=32, candidates=8, rounds=4, budget=3000,
                                            backend="mujoco", collect_all=True)
     max_attempts: int = 12
@@ -90,6 +93,16 @@ def _claim(out: Path, want: dict) -> None:
         path.write_text(json.dumps(want, indent=1))
 
 
+def instances(mechanism: str, config: SelfPlayConfig) -> list[tuple[str, int]]:
+    """The (object, seed) instances self-play runs; a procedural object takes the
+    ``procedural_seeds`` when given."""
+    objects = config.objects or envs.variants(mechanism)
+    procedural = envs.training_variants(mechanism)
+    return [(o, s) for o in objects
+            for s in (config.procedural_seeds or config.seeds if o in procedural
+                      else config.seeds)]
+
+
 def collect(mechanism: str, macro: Macro, demo_roles: dict[str, str], out: str | Path,
             config: SelfPlayConfig = SelfPlayConfig(), spec: FeatureSpec = FeatureSpec(),
             progress=None) -> list[Path]:
@@ -99,10 +112,9 @@ def collect(mechanism: str, macro: Macro, demo_roles: dict[str, str], out: str |
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     _claim(out, manifest(mechanism, macro, config, spec))
-    objects = config.objects or envs.variants(mechanism)
-    jobs = [(o, s) for o in objects for s in config.seeds]
     files = []
-    for obj, seed in tqdm(jobs, desc=f"self-play {mechanism}", unit="instance"):
+    for obj, seed in tqdm(instances(mechanism, config), desc=f"self-play {mechanism}",
+                          unit="instance"):
         path = out / f"{obj}_s{seed}.npz"
         files.append(path)
         if path.exists():

@@ -105,7 +105,8 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
                     {"macro": macro_to_json(learned), "metrics": metrics, "timing": timing,
                      "demo_roles": demo.roles,
                      "selfplay": {"seeds": list(config.selfplay.seeds),
-                                  "objects": list(config.selfplay.objects)}})
+                                  "objects": list(config.selfplay.objects),
+                                  "procedural_seeds": list(config.selfplay.procedural_seeds)}})
     log(f"wrote {workdir} ({timing})")
     return workdir
 
@@ -144,7 +145,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--data", type=Path, default=None,
                    help="self-play dataset directory (default out/selfplay/MECHANISM)")
     p.add_argument("--seeds", type=int, default=12, help="training seeds per object")
-    p.add_argument("--objects", nargs="*", default=None, help="training objects (default all)")
+    p.add_argument("--objects", nargs="*", default=None,
+                   help="training objects (default: all that are evaluated on; the edge's "
+                        "procedural random_flat only when named)")
+    p.add_argument("--procedural-seeds", type=int, default=None,
+                   help="seeds per procedural object (each seed a new shape; default --seeds)")
     p.add_argument("--particles", type=int, default=32)
     p.add_argument("--epochs", type=int, default=300)
     p.add_argument("--attempts", type=int, default=selfplay.SelfPlayConfig().max_attempts,
@@ -154,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     try:  # bad settings (no seeds, no attempts, ...) are refused with a message, not a traceback
         sp = selfplay.SelfPlayConfig(
             seeds=tuple(range(100, 100 + args.seeds)), objects=tuple(args.objects or ()),
+            procedural_seeds=tuple(range(100, 100 + (args.procedural_seeds or 0))),
             max_attempts=args.attempts,
             planner=dataclasses.replace(selfplay.SelfPlayConfig().planner,
                                         particles=args.particles))

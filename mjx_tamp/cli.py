@@ -21,14 +21,18 @@ def _cmd_envs(args: argparse.Namespace) -> int:
 
     rows = [(name, envs.get(name)) for name in envs.TASKS]
     if args.json:
-        print(json.dumps({n: {"variants": list(e.variants), "role": e.variant_role,
+        print(json.dumps({n: {"variants": list(e.variants),
+                              "training_variants": list(e.training_variants),
+                              "role": e.variant_role,
                               "description": e.description,
                               "mechanisms": list(envs.mechanisms_of(n))} for n, e in rows},
                          indent=2))
         return 0
     width = max(len(n) for n, _ in rows)
     for name, env in rows:
-        print(f"{name:<{width}}  {env.variant_role:<7} {', '.join(env.variants)}")
+        drawn = (f" (self-play also: {', '.join(env.training_variants)}, a new shape per seed)"
+                 if env.training_variants else "")
+        print(f"{name:<{width}}  {env.variant_role:<7} {', '.join(env.variants)}{drawn}")
         extra = f" ({' + '.join(envs.mechanisms_of(name))})" if name in envs.COMPOSITES else ""
         print(f"{'':<{width}}  {env.description}{extra}")
     return 0

@@ -625,7 +625,19 @@ def _yaw(quat_wxyz) -> float:
     return float(rot(quat_wxyz).as_euler("ZYX")[0])
 
 
-ALL_VARIANTS = [(name, v) for name in envs.ALL for v in envs.variants(name)]
+ALL_VARIANTS = [(name, v) for name in envs.ALL
+                for v in envs.variants(name) + envs.training_variants(name)]
+
+
+def test_a_procedural_training_object_is_new_every_seed_and_never_evaluated_on():
+    """The edge's random_flat is for self-play only: not among the variants the benchmarks
+    evaluate on, a new outline for every seed, and still refused when misspelt."""
+    assert envs.training_variants("edge") == ("random_flat",)
+    assert "random_flat" not in envs.variants("edge")
+    a, b = (envs.make("edge", "random_flat", s).scene.shape("random_flat") for s in (1, 2))
+    assert not np.allclose(a.mesh.extents, b.mesh.extents)
+    with pytest.raises(UnknownNameError, match="random_flat"):
+        envs.make("edge", "random_flats", 0)
 
 
 @pytest.mark.parametrize(("name", "variant"), ALL_VARIANTS)

@@ -7,16 +7,18 @@ import pytest
 import trimesh
 from scipy.spatial import ConvexHull
 
-from envs.objects import LIBRARY, make_object
-from mjx_tamp.errors import UnknownNameError
+from envs.objects import LIBRARY, PROCEDURAL, make_object
+from mjx_tamp.errors import ConfigError, UnknownNameError
 from mjx_tamp.geometry.shapes import MAX_HULL_VERTICES, GeomKind
 
 NAMES = sorted(LIBRARY)
+DRAWN = [f"{name}@{seed}" for name in sorted(PROCEDURAL) for seed in range(100, 106)]
 
 
-@pytest.fixture(scope="module", params=NAMES)
+@pytest.fixture(scope="module", params=NAMES + DRAWN)
 def shape(request):
-    return make_object(request.param)
+    name, _, seed = request.param.partition("@")
+    return make_object(name, int(seed) if seed else None)
 
 
 def test_inertia_positive_definite(shape):
@@ -104,3 +106,21 @@ def test_unknown_model_names_the_allowed_ones():
     assert "teapot" in str(exc.value)
     for name in NAMES:
         assert name in str(exc.value)
+
+
+def test_a_procedural_model_is_drawn_from_its_seed():
+    """The same seed gives the same shape (a dataset's instance can be rebuilt), others differ,
+    and every drawn flat object stays in its documented ranges."""
+    with pytest.raises(ConfigError, match="needs a seed"):
+        make_object("random_flat")
+    a, b = make_object("random_flat", 7), make_object("random_flat", 7)
+    np.testing.assert_array_equal(a.mesh.vertices, b.mesh.vertices)
+    assert a.mass == b.mass
+    drawn = [make_object("random_flat", s) for s in range(40)]
+    assert len({round(float(d.mesh.extents[0]), 6) for d in drawn}) == 40
+    kinds = {d.parts[0].kind for d in drawn}
+    assert kinds == {GeomKind.BOX, GeomKind.MESH}
+    for d in drawn:
+        x, y, z = d.mesh.extents
+        assert 0.08 - 1e-9 <= max(x, y) <= 0.3 + 1e-9 and 0.006 - 1e-9 <= z <= 0.016 + 1e-9
+        assert 0.08 <= d.mass <= 0.4

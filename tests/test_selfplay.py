@@ -61,3 +61,15 @@ def test_self_play_settings_that_collect_nothing_are_refused(field, value, match
 def test_the_training_script_refuses_bad_settings_with_a_message(capsys):
     assert main(["--mechanism", "hook", "--attempts", "0"]) == 2
     assert "at least one attempt" in capsys.readouterr().err
+
+
+def test_procedural_objects_take_their_own_seeds_and_only_when_named():
+    base = selfplay.SelfPlayConfig(seeds=(100, 101))
+    assert selfplay.instances("edge", base) == [
+        (o, s) for o in ("plate", "calculator", "caliper", "document") for s in (100, 101)]
+    cfg = dataclasses.replace(base, objects=("plate", "random_flat"),
+                              procedural_seeds=(100, 101, 102, 103))
+    assert selfplay.instances("edge", cfg) == [
+        ("plate", 100), ("plate", 101), *[("random_flat", s) for s in range(100, 104)]]
+    same = dataclasses.replace(cfg, procedural_seeds=())
+    assert selfplay.instances("edge", same)[-1] == ("random_flat", 101)
