@@ -38,6 +38,10 @@ class TrainConfig:
             raise ConfigError(f"learning_rate must be in (0, 1), got {self.learning_rate}")
 
 
+STD_FLOOR = 1e-4
+"""A feature that varied less than this in training is constant to the model."""
+
+
 class Standardizer(NamedTuple):
     mean: np.ndarray
     std: np.ndarray
@@ -48,10 +52,21 @@ class Standardizer(NamedTuple):
         if len(x) == 0 or x.shape[-1] == 0:
             return Standardizer(np.zeros(x.shape[-1], np.float32), np.ones(x.shape[-1],
                                                                           np.float32))
-        return Standardizer(x.mean(0), np.maximum(x.std(0), 1e-4).astype(np.float32))
+        return Standardizer(x.mean(0), np.maximum(x.std(0), STD_FLOOR).astype(np.float32))
 
     def forward(self, x):
         return (x - self.mean) / self.std
+
+    def bounded(self, x, bound: float):
+        """:meth:`forward`, with values beyond ``bound`` deviations held at the bound, and
+        those of features constant in training at their training value: the network never
+        learnt what such a feature's change means (a held-out object's asymmetry, where every
+        training shape was symmetric, came to 220 deviations, and the edge's contacts were
+        drawn a metre off). Within the bound it is :meth:`forward` exactly."""
+        z = self.forward(x)
+        constant = jnp.asarray(self.std) <= STD_FLOOR * (1 + 1e-6)
+        held = jnp.where(constant, 0.0, jnp.clip(z, -bound, bound))
+        return jnp.where(jnp.abs(z) > bound, held, z)
 
     def inverse(self, z):
         return z * self.std + self.mean
@@ -125,11 +140,20 @@ def fit(context: np.ndarray, params: np.ndarray, model_config: mdn.MDNConfig,
     return Fitted(model_config, best_w, cn, pn, metrics)
 
 
+def context_z(fitted: Fitted, context) -> jax.Array:
+    """Standardised contexts, bounded at sqrt(n_train - 1) deviations: no training row lies
+    further from the mean than that (Samuelson's inequality), so every context within the
+    training data's reach is the model's input unchanged, and only those beyond are held."""
+    n = fitted.metrics.get("n_train")
+    bound = float(np.sqrt(max(int(n), 2) - 1)) if n else np.inf
+    return fitted.context_norm.bounded(jnp.asarray(context, jnp.float32), bound)
+
+
 def sample(fitted: Fitted, key: jax.Array, context: np.ndarray, temperature: float = 1.0
            ) -> jax.Array:
     """Draws one parameter vector (B, P) per context row (B, C), in the data's units."""
     net = mdn.MDN(fitted.config)
-    cz = fitted.context_norm.forward(jnp.asarray(context, jnp.float32))
+    cz = context_z(fitted, context)
     z = mdn.sample(key, net.apply(fitted.params, cz), temperature)
     return fitted.param_norm.inverse(z)
 
@@ -138,6 +162,6 @@ def log_likelihood(fitted: Fitted, context: np.ndarray, params: np.ndarray) -> j
     """log p(params | context) (B,) in standardised units (comparable across models of one
     dataset, not across datasets)."""
     net = mdn.MDN(fitted.config)
-    cz = fitted.context_norm.forward(jnp.asarray(context, jnp.float32))
+    cz = context_z(fitted, context)
     pz = fitted.param_norm.forward(jnp.asarray(params, jnp.float32))
     return mdn.log_prob(net.apply(fitted.params, cz), pz)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from learn import checkpoint, mdn
-from learn.training import TrainConfig, fit, log_likelihood, sample
+from learn.training import TrainConfig, context_z, fit, log_likelihood, sample
 from mjx_tamp.errors import CheckpointError, ConfigError
 
 SPEC = {"name": "synthetic", "version": 1, "context": ["x"]}
@@ -44,6 +44,27 @@ def test_learned_sampler_puts_its_mass_where_successes_are(fitted):
     # and it covers both modes, not one
     good = is_success(c, p)
     assert 0.3 < (p[good, 1] > 0).mean() < 0.7
+
+
+def test_contexts_beyond_the_training_data_are_held_not_extrapolated():
+    """A context feature constant in training (here the second) is read at its training value,
+    a varying one beyond sqrt(n_train - 1) deviations (further than any training row can lie)
+    at that bound, and every context within reach is the model's input unchanged."""
+    c, p = synthetic(300, seed=5)
+    c2 = np.concatenate([c, np.zeros_like(c)], 1)
+    f = fit(c2, p, mdn.MDNConfig(2, 2, components=2, hidden=(16,)),
+            TrainConfig(epochs=3, batch_size=64, patience=3, seed=0))
+    norm, bound = f.context_norm, np.sqrt(f.metrics["n_train"] - 1)
+    np.testing.assert_array_equal(np.asarray(context_z(f, c2)), np.asarray(norm.forward(c2)))
+    key = jax.random.PRNGKey(3)
+
+    def draw(x):
+        return np.asarray(sample(f, key, np.asarray(x, np.float32)))
+
+    np.testing.assert_array_equal(draw([[0.5, 220.0]]), draw([[0.5, 0.0]]))
+    edge = norm.mean[0] + bound * norm.std[0]
+    np.testing.assert_allclose(draw([[1e4, 0.0]]), draw([[edge, 0.0]]), rtol=1e-5, atol=1e-5)
+    assert not np.array_equal(draw([[0.9, 0.0]]), draw([[-0.9, 0.0]]))
 
 
 def test_checkpoint_round_trip_is_exact(fitted, tmp_path):
