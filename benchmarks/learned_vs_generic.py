@@ -217,6 +217,9 @@ def main(argv=None) -> int:
                    help="also train each leave-one-object-out checkpoint on this many instances "
                         "of the mechanism's procedural objects (each a new shape; the edge's "
                         "random_flat)")
+    p.add_argument("--checkpoint", type=Path, default=None,
+                   help="evaluate this checkpoint instead of the shipped one (one mechanism); "
+                        "with --loo each object it was not trained on is a held-out object")
     p.add_argument("--loo-only", action="store_true",
                    help="skip the held-out-seeds split (with --loo)")
     p.add_argument("--objects", nargs="*", default=None,
@@ -253,6 +256,12 @@ def main(argv=None) -> int:
         header["generic_runs_from"] = str(args.reuse_generic)
     runs, rows = read_results(args.out) if args.append and args.out.exists() else ([], {})
     runs = runs + [header]
+    if args.checkpoint is not None and len(args.mechanisms) != 1:
+        p.error("--checkpoint is one mechanism's: name that mechanism alone in --mechanisms")
+
+    def base_checkpoint(mech):
+        return args.checkpoint if args.checkpoint is not None else default_checkpoint(mech)
+
     for mech in args.mechanisms:
         objs = envs.variants(mech)
         evaluated = [o for o in objs if args.objects is None or o in args.objects]
@@ -260,16 +269,16 @@ def main(argv=None) -> int:
             p.error(f"none of --objects {args.objects} is an object of {mech}; allowed: "
                     f"{', '.join(objs)}")
         splits = [] if args.loo_only else [("held_out_seeds", evaluated,
-                                             default_checkpoint(mech))]
+                                             base_checkpoint(mech))]
         if args.loo:
             # one dataset for all of the mechanism's splits: an object's instances are
             # collected once and each split trains on the instances of the other objects
             data = args.loo_data / mech
             sp_seeds = tuple(range(100, 100 + args.loo_seeds))
-            shipped = trained_objects(default_checkpoint(mech), objs)
+            shipped = trained_objects(base_checkpoint(mech), objs)
             for o in evaluated:
                 if o not in shipped:  # the shipped checkpoint never saw it: no retraining
-                    splits.append((f"held_out_object:{o}", [o], default_checkpoint(mech)))
+                    splits.append((f"held_out_object:{o}", [o], base_checkpoint(mech)))
                     continue
                 ck = Path(tempfile.mkdtemp()) / mech
                 extra = envs.training_variants(mech) if args.loo_procedural else ()
