@@ -268,27 +268,28 @@ def main(argv=None) -> int:
         if not evaluated:
             p.error(f"none of --objects {args.objects} is an object of {mech}; allowed: "
                     f"{', '.join(objs)}")
-        splits = [] if args.loo_only else [("held_out_seeds", evaluated,
-                                             base_checkpoint(mech))]
+        base = base_checkpoint(mech)
+        base_objects = trained_objects(base, objs)
+        splits = [] if args.loo_only else [("held_out_seeds", evaluated, base, base_objects)]
         if args.loo:
             # one dataset for all of the mechanism's splits: an object's instances are
             # collected once and each split trains on the instances of the other objects
             data = args.loo_data / mech
             sp_seeds = tuple(range(100, 100 + args.loo_seeds))
-            shipped = trained_objects(base_checkpoint(mech), objs)
+            extra = envs.training_variants(mech) if args.loo_procedural else ()
             for o in evaluated:
-                if o not in shipped:  # the shipped checkpoint never saw it: no retraining
-                    splits.append((f"held_out_object:{o}", [o], base_checkpoint(mech)))
+                if o not in base_objects:  # the checkpoint never saw it: no retraining
+                    splits.append((f"held_out_object:{o}", [o], base, base_objects))
                     continue
                 ck = Path(tempfile.mkdtemp()) / mech
-                extra = envs.training_variants(mech) if args.loo_procedural else ()
+                others = tuple(x for x in objs if x != o) + extra
                 train_mechanism(mech, ck, LearnConfig(selfplay=selfplay.SelfPlayConfig(
-                    seeds=sp_seeds, objects=tuple(x for x in objs if x != o) + extra,
+                    seeds=sp_seeds, objects=others,
                     procedural_seeds=tuple(range(100, 100 + args.loo_procedural)))),
                     data_dir=data)
-                splits.append((f"held_out_object:{o}", [o], ck))
-        for split, objects, ck in splits:
-            trained_on = sorted(trained_objects(ck, objs))
+                splits.append((f"held_out_object:{o}", [o], ck, others))
+        for split, objects, ck, trained in splits:
+            trained_on = sorted(trained)
             if stored is None:
                 generic = evaluate(mech, objects, seeds, cfg, reference_macro(mech), None,
                                    "generic")

@@ -99,7 +99,7 @@ def instances(mechanism: str, config: SelfPlayConfig) -> list[tuple[str, int]]:
     objects = config.objects or envs.variants(mechanism)
     procedural = envs.training_variants(mechanism)
     return [(o, s) for o in objects
-            for s in (config.procedural_seeds or config.seeds if o in procedural
+            for s in ((config.procedural_seeds or config.seeds) if o in procedural
                       else config.seeds)]
 
 
