@@ -80,6 +80,11 @@ def main(argv=None) -> int:
                         "again replaces its old run) instead of replacing the rows")
     p.add_argument("--budget", type=int, default=20_000)
     p.add_argument("--time-limit", type=float, default=1200.0, help="seconds per solve")
+    p.add_argument("--particles", type=int, default=32)
+    p.add_argument("--first-batch", type=int, default=None, metavar="K",
+                   help="roll out K candidates in an operator's first round and twice as many "
+                        "in each later one, up to --particles (default: --particles every "
+                        "round)")
     p.add_argument("--no-gif", action="store_true")
     p.add_argument("--out", type=Path, default=RESULTS / "composition.json",
                    help="results file; its rows of tasks and modes not rerun are kept")
@@ -88,8 +93,9 @@ def main(argv=None) -> int:
         p.error(f"--seeds must be positive and --first-seed not negative, got {args.seeds} "
                 f"and {args.first_seed}")
     enable_compilation_cache()
-    cfg = PlannerConfig(particles=32, candidates=8, rounds=6, budget=args.budget,
-                        backend="mujoco", time_limit_s=args.time_limit)
+    cfg = PlannerConfig(particles=args.particles, candidates=8, rounds=6, budget=args.budget,
+                        backend="mujoco", time_limit_s=args.time_limit,
+                        first_batch=args.first_batch)
     header = {"machine": platform.platform(), "date": time.strftime("%Y-%m-%d"),
               "config": {k: v for k, v in vars(cfg).items() if k != "motion"},
               "note": "the config of the last run; each row's 'run' has its own settings",
@@ -100,7 +106,8 @@ def main(argv=None) -> int:
     # settings it was measured under
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     run_info = {"date": header["date"], "budget": args.budget, "time_limit_s": args.time_limit,
-                "seeds": args.seeds, "first_seed": args.first_seed}
+                "seeds": args.seeds, "first_seed": args.first_seed,
+                "particles": args.particles, "first_batch": args.first_batch}
     old = []
     if out.exists():
         data = json.loads(out.read_text())
@@ -113,6 +120,11 @@ def main(argv=None) -> int:
     rerun = {(t, m) for t in args.tasks for m in args.modes}
     rows = [r for r in old if (r["task"], r["mode"]) not in rerun]
     earlier = {(r["task"], r["mode"]): r for r in old} if args.extend else {}
+    for (task, mode), was in earlier.items():
+        have = (was["run"].get("particles", 32), was["run"].get("first_batch"))
+        if (task, mode) in rerun and have != (args.particles, args.first_batch):
+            p.error(f"--extend: the {task} {mode} row was measured with (particles, first "
+                    f"batch) {have}, not {(args.particles, args.first_batch)}")
     for task in args.tasks:
         gif_done = args.no_gif
         for mode in args.modes:

@@ -140,15 +140,14 @@ def read_results(path: Path) -> tuple[list[dict], dict[tuple[str, str], dict]]:
 
 def stored_generic(path: Path, args) -> dict:
     """The rows of result file ``path``, refused unless every run that wrote it used this
-    run's budget, particles and time limit."""
+    run's budget, particles, first batch and time limit."""
     runs, rows = read_results(path)
+    want = (args.budget, args.particles, args.first_batch, args.time_limit)
     for r in runs:
-        if (r.get("budget"), r.get("particles"), r.get("time_limit_s")) != (
-                args.budget, args.particles, args.time_limit):
-            raise SystemExit(f"learned_vs_generic: {path} was measured with budget "
-                             f"{r.get('budget')}, {r.get('particles')} particles and a "
-                             f"{r.get('time_limit_s')} s limit, not {args.budget}, "
-                             f"{args.particles} and {args.time_limit}")
+        have = (r.get("budget"), r.get("particles"), r.get("first_batch"), r.get("time_limit_s"))
+        if have != want:
+            raise SystemExit(f"learned_vs_generic: {path} was measured with (budget, particles, "
+                             f"first batch, time limit) {have}, not {want}")
     return rows
 
 
@@ -207,6 +206,12 @@ def main(argv=None) -> int:
     p.add_argument("--particles", type=int, default=8,
                    help="particles per step: samples to the first solution cannot fall below "
                         "particles x steps, so a large batch hides a sampler's precision")
+    p.add_argument("--first-batch", type=int, default=None, metavar="K",
+                   help="roll out K candidates in an operator's first round and twice as many "
+                        "in each later one, up to --particles (default: --particles every "
+                        "round); lowers the particles x steps floor for both samplers")
+    p.add_argument("--temperature", type=float, default=1.0,
+                   help="spread of the learned samplers' mixture components (1: as fitted)")
     p.add_argument("--loo-seeds", type=int, default=6, help="self-play seeds per object for "
                    "each leave-one-object-out checkpoint")
     p.add_argument("--loo-data", type=Path, default=Path("out/selfplay_loo"),
@@ -242,11 +247,12 @@ def main(argv=None) -> int:
     enable_compilation_cache()
     cfg = PlannerConfig(particles=args.particles, candidates=8, rounds=6, budget=args.budget,
                         backend="mujoco", max_skeletons=1, grow_skeletons=False,
-                        time_limit_s=args.time_limit)
+                        time_limit_s=args.time_limit, first_batch=args.first_batch)
     seeds = list(range(HELD_OUT_SEEDS, HELD_OUT_SEEDS + args.seeds))
     argv = sys.argv[1:] if argv is None else list(argv)
     header = {"machine": platform.platform(), "date": time.strftime("%Y-%m-%d"),
-              "seeds": seeds, "particles": args.particles, "budget": args.budget,
+              "seeds": seeds, "particles": args.particles, "first_batch": args.first_batch,
+              "temperature": args.temperature, "budget": args.budget,
               "time_limit_s": args.time_limit,
               "command": " ".join(["python benchmarks/learned_vs_generic.py", *argv]),
               "mechanisms": args.mechanisms}
@@ -295,7 +301,7 @@ def main(argv=None) -> int:
                                    "generic")
             else:
                 generic = reused(stored, mech, split, objects, seeds, args.reuse_generic)
-            macro, samplers = load_mechanism(ck, mech, cfg.candidates)
+            macro, samplers = load_mechanism(ck, mech, cfg.candidates, args.temperature)
             learned = evaluate(mech, objects, seeds, cfg, macro, samplers, "learned")
             gs, gm, g1 = summary(generic)
             ls, lm, l1 = summary(learned)

@@ -112,9 +112,12 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
 
 
 def load_mechanism(directory: str | Path, mechanism: str | None = None,
-                   candidates: int = 8) -> tuple[Macro, dict]:
+                   candidates: int = 8, temperature: float = 1.0) -> tuple[Macro, dict]:
     """(macro naming its learned samplers, samplers {name: {SlotKind: Sampler}}) of a
-    checkpoint, for :class:`mjx_tamp.planner.Planner`."""
+    checkpoint, for :class:`mjx_tamp.planner.Planner`; ``temperature`` scales the spread of
+    every drawn mixture component."""
+    if not temperature > 0:
+        raise ConfigError(f"temperature must be positive, got {temperature}")
     models, meta = checkpoint.load(directory, mechanism)
     spec = FeatureSpec.from_dict(meta.get("feature_spec") or {})  # version 1 is still read
     try:
@@ -126,7 +129,8 @@ def load_mechanism(directory: str | Path, mechanism: str | None = None,
         k, slot = key.split(":")
         name = learned_name(meta["mechanism"], int(k))
         try:
-            sampler = LearnedSampler(slot, fitted, spec, name, candidates)
+            sampler = LearnedSampler(slot, fitted, spec, name, candidates,
+                                     temperature=temperature)
         except ConfigError as exc:  # weights of another spec version, or a hand-edited meta
             raise CheckpointError(f"{directory}: model {key!r} does not fit the checkpoint's "
                                   f"feature spec version {spec.version} ({exc})") from exc

@@ -85,7 +85,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     problem = envs.make(args.env, args.obj, args.seed)
     config = PlannerConfig(particles=args.particles, budget=args.budget, backend=args.backend,
                            seed=args.seed, rounds=args.rounds,
-                           max_skeleton_length=args.max_length)
+                           max_skeleton_length=args.max_length, first_batch=args.first_batch)
     if args.sampler == "learned" and args.mode != "macro":
         raise MjxTampError("--sampler learned needs --mode macro: the learned samplers "
                            "belong to the mechanisms' macros")
@@ -196,6 +196,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--backend", choices=("auto", "mjx", "mujoco"), default="auto")
     s.add_argument("--particles", type=int, default=64)
     s.add_argument("--rounds", type=int, default=6)
+    s.add_argument("--first-batch", type=int, default=None, metavar="K",
+                   help="roll out K candidates in each operator's first round and twice as "
+                        "many in each later one, up to --particles (fewer samples with a "
+                        "precise sampler; default: --particles every round)")
     s.add_argument("--max-length", type=int, default=4,
                    help="longest skeleton searched (operators; a macro counts as one)")
     s.add_argument("--budget", type=int, default=20_000, help="rolled-out samples")

@@ -86,7 +86,11 @@ class PlannerConfig:
     """``particles`` N; ``candidates`` drawn per particle per round; ``rounds`` per operator
     before the skeleton is abandoned; ``budget`` rolled-out samples for the whole solve;
     ``max_skeletons`` skeletons in the first round, and as many more in each later one unless
-    ``grow_skeletons`` is off (then the first ones are retried until the budget is spent)."""
+    ``grow_skeletons`` is off (then the first ones are retried until the budget is spent).
+    ``first_batch`` set, an operator's first round rolls out that many candidates and each
+    later round twice as many, up to N: a precise sampler then spends a few rollouts on a
+    step where a full batch would have held a success many times over (unset, every round
+    rolls out up to N)."""
 
     particles: int = 64
     candidates: int = 8
@@ -102,6 +106,7 @@ class PlannerConfig:
     seed: int = 0
     motion: Motion = Motion()
     collect_all: bool = False  # self-play: keep rolling the last operator for more successes
+    first_batch: int | None = None
 
     def __post_init__(self):
         for f in ("particles", "candidates", "rounds", "budget", "max_skeleton_length",
@@ -109,6 +114,11 @@ class PlannerConfig:
             v = getattr(self, f)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"{f} must be a positive integer, got {v!r}")
+        if self.first_batch is not None and (
+                isinstance(self.first_batch, bool) or not isinstance(self.first_batch, int)
+                or not 1 <= self.first_batch <= self.particles):
+            raise ConfigError(f"first_batch must be unset or an integer in [1, particles="
+                              f"{self.particles}], got {self.first_batch!r}")
         if not 0 <= self.generic_share <= 1:
             raise ConfigError(f"generic_share must be in [0, 1], got {self.generic_share}")
         if not self.time_limit_s > 0:
@@ -592,7 +602,7 @@ class Planner:
             last = k == len(steps) - 1
             must_grasp = () if last else left_graspable(op, steps[k + 1][0])
             surv_states, surv_atoms, records = [], [], []
-            for _ in range(cfg.rounds):
+            for r in range(cfg.rounds):
                 if rolled >= cfg.budget:
                     return None, rolled, Failure.BUDGET
                 if time.perf_counter() - t0 > cfg.time_limit_s:
@@ -602,8 +612,9 @@ class Planner:
                 ts = time.perf_counter()
                 pick = np.flatnonzero(ready)
                 batch = pick[np.resize(np.arange(len(pick)), n)]
+                width = n if cfg.first_batch is None else min(n, cfg.first_batch << r)
                 prop = self.proposer.propose(sub, op, states[batch], {slot: sampler}, counter,
-                                             min(n, cfg.budget - rolled))
+                                             min(width, cfg.budget - rolled))
                 st.propose_s += time.perf_counter() - ts
                 for f in ("drawn", "sampler_rejected", "ik_rejected", "path_rejected"):
                     setattr(st, f, getattr(st, f) + prop.stats[f])

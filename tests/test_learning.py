@@ -46,6 +46,17 @@ def test_learned_sampler_puts_its_mass_where_successes_are(fitted):
     assert 0.3 < (p[good, 1] > 0).mean() < 0.7
 
 
+def test_a_lower_temperature_draws_nearer_the_modes_and_keeps_both(fitted):
+    c = np.random.default_rng(1).uniform(-1, 1, (2000, 1)).astype(np.float32)
+    key = jax.random.PRNGKey(0)
+    spread = {}
+    for t in (1.0, 0.5):
+        p = np.asarray(sample(fitted, key, c, t))
+        spread[t] = np.abs(np.abs(p[:, 1]) - 0.5).mean()
+        assert 0.3 < (p[is_success(c, p), 1] > 0).mean() < 0.7
+    assert spread[0.5] < 0.7 * spread[1.0], spread
+
+
 def test_contexts_beyond_the_training_data_are_held_not_extrapolated():
     """A context feature constant in training (here the second) is read at its training value,
     a varying one beyond sqrt(n_train - 1) deviations (further than any training row can lie)
@@ -112,6 +123,10 @@ def test_a_shipped_checkpoint_with_a_changed_meta_is_refused(tmp_path):
     shutil.copytree(default_checkpoint("edge"), ck)
     with pytest.raises(CheckpointError, match="mechanism 'edge', not 'hook'"):
         load_mechanism(ck, "hook")
+    with pytest.raises(ConfigError, match="temperature must be positive"):
+        load_mechanism(ck, "edge", temperature=0.0)
+    _, samplers = load_mechanism(ck, "edge", temperature=0.5)
+    assert {s.temperature for table in samplers.values() for s in table.values()} == {0.5}
     meta = json.loads((ck / "meta.json").read_text())
     meta["feature_spec"] = {**meta["feature_spec"], "version": 1,
                             "param_dim": {**meta["feature_spec"]["param_dim"], "contact": 12}}

@@ -111,6 +111,25 @@ def _try(*survived):
     return [OpStats(f"step{k}", "generic", survived=n) for k, n in enumerate(survived)]
 
 
+def test_a_first_batch_rolls_out_few_and_doubles_up_to_the_particles():
+    problem = envs.make("center_of_mass", None, 0)
+    macro = reference_macro("center_of_mass")
+    cfg = dataclasses.replace(CONFIG, particles=8, max_skeletons=1, grow_skeletons=False)
+    runs = {}
+    for first in (None, 2):
+        result = Planner(problem.scene, dataclasses.replace(cfg, first_batch=first)).solve(
+            problem.state, problem.goal, [macro])
+        assert result.success, result.message
+        replay = replay_plan(problem.scene, problem.state, result.steps)
+        assert replay.reaches(problem.goal), sorted(map(str, replay.atoms))
+        runs[first] = [op for attempt in result.accounting for op in attempt]
+    for first, ops in runs.items():
+        widths = [8 if first is None else min(8, first << r) for r in range(6)]
+        for op in ops:
+            assert 0 < op.rolled_out <= sum(widths[:op.rounds]), (first, op)
+    assert runs[2][0].rounds == 1 or runs[2][0].rolled_out < runs[None][0].rolled_out
+
+
 def test_a_skeletons_tries_keep_the_variant_that_got_furthest():
     untried = success_estimate([], 4)
     assert untried == pytest.approx(1 / 16)
@@ -140,6 +159,9 @@ def test_a_variant_keeps_the_next_try_only_after_failing_at_its_last_step():
 def test_bad_input_is_refused():
     with pytest.raises(ConfigError, match="particles"):
         PlannerConfig(particles=0)
+    for bad in (0, 9, 2.0, True):
+        with pytest.raises(ConfigError, match="first_batch"):
+            PlannerConfig(particles=8, first_batch=bad)
     problem = envs.make("hook", None, 0)
     planner = Planner(problem.scene, CONFIG)
     with pytest.raises(PlanningError, match="qpos"):
