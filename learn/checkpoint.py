@@ -19,8 +19,9 @@ import numpy as np
 from flax import serialization
 
 from learn import mdn
+from learn.scorer import FittedScorer, ScorerConfig
 from learn.training import Fitted, Standardizer
-from mjx_tamp.errors import CheckpointError
+from mjx_tamp.errors import CheckpointError, ConfigError
 
 FORMAT_VERSION = 1
 WEIGHTS, META = "weights.msgpack", "meta.json"
@@ -46,12 +47,26 @@ def _state(f: Fitted) -> dict:
                            "std": np.asarray(f.param_norm.std)}}
 
 
+def _scorer_state(f: FittedScorer) -> dict:
+    return {"params": f.params,
+            "norm": {"mean": np.asarray(f.norm.mean), "std": np.asarray(f.norm.std)}}
+
+
 def save(directory: str | Path, models: dict[str, Fitted], mechanism: str,
-         feature_spec: dict, extra: dict[str, Any] | None = None) -> Path:
-    """Writes one checkpoint directory; ``models`` maps a slot name to its fitted model."""
+         feature_spec: dict, extra: dict[str, Any] | None = None,
+         scorers: dict[str, FittedScorer] | None = None) -> Path:
+    """Writes one checkpoint directory; ``models`` maps a slot name to its fitted model,
+    ``scorers`` a slot name to its success classifier (for the slots that have one)."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    blob = serialization.to_bytes({k: _state(f) for k, f in models.items()})
+    scorers = scorers or {}
+    unknown = sorted(set(scorers) - set(models))
+    if unknown:
+        raise CheckpointError(f"scorers for slots without a model: {unknown}")
+    state = {k: _state(f) for k, f in models.items()}
+    for k, f in scorers.items():
+        state[k]["scorer"] = _scorer_state(f)
+    blob = serialization.to_bytes(state)
     (directory / WEIGHTS).write_bytes(blob)
     meta = {
         "format_version": FORMAT_VERSION,
@@ -60,6 +75,9 @@ def save(directory: str | Path, models: dict[str, Fitted], mechanism: str,
         "models": {k: {"context_dim": f.config.context_dim, "param_dim": f.config.param_dim,
                        "components": f.config.components, "hidden": list(f.config.hidden),
                        "metrics": f.metrics} for k, f in models.items()},
+        "scorers": {k: {"context_dim": f.config.context_dim, "param_dim": f.config.param_dim,
+                        "hidden": list(f.config.hidden), "metrics": f.metrics}
+                    for k, f in scorers.items()},
         "versions": library_versions(),
         "weights_sha256": hashlib.sha256(blob).hexdigest(),
         **(extra or {}),
@@ -94,6 +112,15 @@ def load(directory: str | Path, mechanism: str | None = None,
          feature_spec: dict | None = None) -> tuple[dict[str, Fitted], dict]:
     """Reads a checkpoint; returns (slot -> Fitted, meta). Checks mechanism and feature spec
     against the caller's expectation when given."""
+    models, _, meta = load_with_scorers(directory, mechanism, feature_spec)
+    return models, meta
+
+
+def load_with_scorers(directory: str | Path, mechanism: str | None = None,
+                      feature_spec: dict | None = None
+                      ) -> tuple[dict[str, Fitted], dict[str, FittedScorer], dict]:
+    """:func:`load`, and the slots' success classifiers (slot -> FittedScorer; empty for a
+    checkpoint without)."""
     directory = Path(directory)
     meta = read_meta(directory)
     if mechanism is not None and meta.get("mechanism") != mechanism:
@@ -121,6 +148,13 @@ def load(directory: str | Path, mechanism: str | None = None,
                                   Standardizer(np.asarray(s["param_norm"]["mean"]),
                                                np.asarray(s["param_norm"]["std"])),
                                   m.get("metrics", {}))
-    except (KeyError, TypeError, ValueError) as exc:
+        scorers = {}
+        for slot, m in meta.get("scorers", {}).items():
+            s = raw[slot]["scorer"]
+            scorers[slot] = FittedScorer(
+                ScorerConfig(m["context_dim"], m["param_dim"], tuple(m["hidden"])),
+                s["params"], Standardizer(np.asarray(s["norm"]["mean"]),
+                                          np.asarray(s["norm"]["std"])), m.get("metrics", {}))
+    except (KeyError, TypeError, ValueError, ConfigError) as exc:
         raise CheckpointError(f"{directory}: weights do not match meta.json ({exc})") from exc
-    return models, meta
+    return models, scorers, meta

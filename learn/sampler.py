@@ -35,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from learn import features, training
+from learn import scorer as scorer_lib
 from learn.features import FeatureSpec
 from mjx_tamp.errors import ConfigError, ParameterError
 from mjx_tamp.geometry import Pose, SurfaceCloud
@@ -155,6 +156,7 @@ class LearnedSampler:
     n: int = 64
     roles: tuple[str, ...] = ()
     temperature: float = 1.0
+    scorer: scorer_lib.FittedScorer | None = None
     grasp_config: grasp.GraspConfig = grasp.GraspConfig()
     normal_z: float = placement.PLACE_NORMAL_Z
     perp_tol: float = contact.PERP_TOL
@@ -189,6 +191,20 @@ class LearnedSampler:
             else:
                 out[c] = role_body(scene, roles, r)
         return out
+
+    @property
+    def scored(self) -> bool:
+        return self.scorer is not None
+
+    def score(self, scene: Scene, roles: Mapping[str, str], qpos: np.ndarray,
+              values: np.ndarray) -> np.ndarray | None:
+        """Success logits (M,) of candidates as the planner records them (``values`` (M, ...)
+        in states ``qpos`` (M, nq)), from this slot's scorer; None without one."""
+        if self.scorer is None:
+            return None
+        ctx, par = training_pairs(self.kind, scene, self.bodies_of(scene, roles), qpos, values,
+                                  self.spec)
+        return scorer_lib.score(self.scorer, ctx, par)
 
     def draw(self, key: Array, context: np.ndarray) -> np.ndarray:
         """Parameter vectors (B, n, P) for context rows (B, C)."""

@@ -68,6 +68,8 @@ def manifest(mechanism: str, macro: Macro, config: SelfPlayConfig, spec: Feature
     import mjx_tamp
 
     planner = dataclasses.asdict(dataclasses.replace(config.planner, seed=0))
+    if planner.get("first_batch") is None:  # unset it searches as before it existed
+        planner.pop("first_batch")
     return json.loads(json.dumps({
         "mechanism": mechanism, "mjx_tamp": mjx_tamp.__version__,
         "macro": [f"{s.schema}({', '.join(s.args)})" for s in macro.steps],

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 import envs
-from learn import checkpoint, mdn, selfplay
+from learn import checkpoint, mdn, scorer, selfplay
 from learn.features import FeatureSpec, context_dim, param_dim
 from learn.induction import induce, macro_from_json, macro_to_json
 from learn.sampler import LearnedSampler
@@ -43,6 +43,7 @@ class LearnConfig:
     train: TrainConfig = TrainConfig(epochs=300, patience=25)
     components: int = 8
     hidden: tuple[int, ...] = (128, 128)
+    scorers: bool = True  # fit a success classifier per slot, on its successes and failures
 
 
 def demo_problem(rec: Recording):
@@ -74,7 +75,7 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
     data = selfplay.load(files)
     t_sp = time.perf_counter()
     spec = FeatureSpec()
-    models, metrics, steps = {}, {}, []
+    models, scorers, metrics, steps = {}, {}, {}, []
     for k, st in enumerate(macro.steps):
         d = data.get(k)
         samplers = st.samplers
@@ -96,6 +97,18 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
                                 "n_winners": int(win.sum()), "trained_on": label,
                                 **{m: fitted.metrics[m] for m in ("epochs", "best_val_nll",
                                                                    "n_train", "n_val")}}
+                if config.scorers and min(n, len(use) - n) >= scorer.MIN_EACH:
+                    fs = scorer.fit_scorer(
+                        d["ctx"], d["par"], use,
+                        scorer.ScorerConfig(context_dim(slot), param_dim(slot, spec.version)),
+                        config.train)
+                    auc = fs.metrics["val_auc"]
+                    kept = auc >= scorer.MIN_AUC
+                    if kept:
+                        scorers[key] = fs
+                    metrics[key]["scorer_val_auc"] = auc
+                    log(f"  scorer: validation AUC {auc}, "
+                        f"{'kept' if kept else f'dropped (below {scorer.MIN_AUC})'}")
                 samplers = ((SlotKind(slot), learned_name(mechanism, k)),)
         steps.append(Step(st.schema, st.args, samplers))
     learned = Macro(macro.name, macro.params, tuple(steps))
@@ -106,19 +119,22 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
                      "demo_roles": demo.roles,
                      "selfplay": {"seeds": list(config.selfplay.seeds),
                                   "objects": list(config.selfplay.objects),
-                                  "procedural_seeds": list(config.selfplay.procedural_seeds)}})
+                                  "procedural_seeds": list(config.selfplay.procedural_seeds)}},
+                    scorers)
     log(f"wrote {workdir} ({timing})")
     return workdir
 
 
 def load_mechanism(directory: str | Path, mechanism: str | None = None,
-                   candidates: int = 8, temperature: float = 1.0) -> tuple[Macro, dict]:
+                   candidates: int = 8, temperature: float = 1.0, use_scorers: bool = True
+                   ) -> tuple[Macro, dict]:
     """(macro naming its learned samplers, samplers {name: {SlotKind: Sampler}}) of a
     checkpoint, for :class:`mjx_tamp.planner.Planner`; ``temperature`` scales the spread of
-    every drawn mixture component."""
+    every drawn mixture component; the samplers rank their candidates with the checkpoint's
+    success classifiers unless ``use_scorers`` is off."""
     if not temperature > 0:
         raise ConfigError(f"temperature must be positive, got {temperature}")
-    models, meta = checkpoint.load(directory, mechanism)
+    models, scorers, meta = checkpoint.load_with_scorers(directory, mechanism)
     spec = FeatureSpec.from_dict(meta.get("feature_spec") or {})  # version 1 is still read
     try:
         macro = macro_from_json(meta["macro"])
@@ -130,7 +146,8 @@ def load_mechanism(directory: str | Path, mechanism: str | None = None,
         name = learned_name(meta["mechanism"], int(k))
         try:
             sampler = LearnedSampler(slot, fitted, spec, name, candidates,
-                                     temperature=temperature)
+                                     temperature=temperature,
+                                     scorer=scorers.get(key) if use_scorers else None)
         except ConfigError as exc:  # weights of another spec version, or a hand-edited meta
             raise CheckpointError(f"{directory}: model {key!r} does not fit the checkpoint's "
                                   f"feature spec version {spec.version} ({exc})") from exc

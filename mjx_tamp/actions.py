@@ -120,6 +120,8 @@ def _offset(p: Pose, local: np.ndarray | None = None, world: np.ndarray | None =
 
 _AWAY = -10.0
 """Height (m) an object put away for a check is moved to: far below the table, out of reach."""
+SCORED_POOL = 32
+"""Candidates solved for IK per round where a scorer ranks them (else 4 x those rolled out)."""
 
 
 class Proposer:
@@ -182,7 +184,9 @@ class Proposer:
                                      flat // n_cand)
             stats["ik_rejected"] = int((~near).sum())
             flat = flat[near]
-        width = min(4 * max_out, valid.size)
+        scored = bool(getattr(sampler, "scored", False))
+        # a scored sampler's candidates are ranked after IK: give the ranking a pool to rank
+        width = min(max(4 * max_out, SCORED_POOL if scored else 0), valid.size)
         if len(flat) > width:  # IK and path checks only for as many as could be used
             seed = int(jax.random.randint(k_s, (), 0, 2**30))
             flat = np.sort(np.random.default_rng(seed).choice(flat, width, replace=False))
@@ -206,6 +210,10 @@ class Proposer:
         keep = np.flatnonzero(ok)
         if len(keep) == 0:
             return Proposal(None, parent[:0], {}, stats)
+        if scored:  # the best first, and paths planned for no more than could be used
+            (vals,) = values.values()
+            s = np.asarray(sampler.score(self.scene, roles, qpos[keep], vals[keep]), np.float64)
+            keep = keep[np.argsort(-np.nan_to_num(s, nan=-np.inf), kind="stable")[:2 * max_out]]
         paths, free = self._paths(qpos[keep], q_now[keep], call_args["first"][keep], allowed,
                                   call_args.get("fingers"))
         stats["path_rejected"] = int((~free).sum())

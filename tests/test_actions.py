@@ -150,3 +150,40 @@ def test_a_held_tools_push_goes_back_along_its_line_to_where_it_began():
     np.testing.assert_allclose(np.diff(t[:, pushed - 1:pushed + m.push.waypoints - 1], axis=1),
                                segment_times(back, Timing().speed), atol=1e-9)
     assert Timing().speed > Timing().push_speed
+
+
+@dataclasses.dataclass(frozen=True)
+class _Scored:
+    """A generic grasp sampler whose candidates score by their height in the object frame
+    (``calls`` keeps every batch of scores it gave)."""
+
+    inner: GraspSampler
+    calls: list = dataclasses.field(default_factory=list)
+    scored: bool = True
+
+    name = "scored"
+    kind = property(lambda self: self.inner.kind)
+    roles = property(lambda self: self.inner.roles)
+
+    def __call__(self, key, scene, roles, states):
+        return self.inner(key, scene, roles, states)
+
+    def score(self, scene, roles, qpos, values):
+        s = np.asarray(values)[:, 2]
+        self.calls.append(s)
+        return s
+
+
+def test_a_scored_sampler_rolls_out_its_best_candidates():
+    problem = envs.make("hook", None, 0)
+    proposer = Proposer(problem.scene, collision_scene(problem.scene))
+    op = ground_op(basis_schemas()["grasp"], ("l_stick",))
+    sampler = _Scored(GraspSampler(n=64))
+    prop = proposer.propose(jax.random.PRNGKey(0), op, _states(problem, 4),
+                            {SlotKind.GRASP: sampler}, SampleCounter(), 3)
+    (scores,) = sampler.calls
+    assert len(scores) > 3 * 4  # a pool beyond 4 x the 3 rolled out was ranked
+    chosen = np.sort(prop.values["grasp"][:, 2])[::-1]
+    if prop.stats["path_rejected"] == 0:
+        np.testing.assert_allclose(chosen, np.sort(scores)[::-1][:len(chosen)])
+    assert len(chosen) == 3 and chosen.min() >= np.median(scores)

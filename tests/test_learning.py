@@ -6,7 +6,7 @@ import jax
 import numpy as np
 import pytest
 
-from learn import checkpoint, mdn
+from learn import checkpoint, mdn, scorer
 from learn.training import TrainConfig, context_z, fit, log_likelihood, sample
 from mjx_tamp.errors import CheckpointError, ConfigError
 
@@ -78,9 +78,42 @@ def test_contexts_beyond_the_training_data_are_held_not_extrapolated():
     assert not np.array_equal(draw([[0.9, 0.0]]), draw([[-0.9, 0.0]]))
 
 
-def test_checkpoint_round_trip_is_exact(fitted, tmp_path):
-    checkpoint.save(tmp_path / "ck", {"grasp": fitted}, "hook", SPEC)
-    models, meta = checkpoint.load(tmp_path / "ck", "hook", SPEC)
+def uniform_rows(n, seed):
+    """Contexts and parameters drawn uniformly, labelled by :func:`is_success` (~2% succeed,
+    like a hard step's generic candidates)."""
+    rng = np.random.default_rng(seed)
+    c = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+    p = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
+    return c, p, is_success(c, p)
+
+
+@pytest.fixture(scope="module")
+def fitted_scorer():
+    c, p, ok = uniform_rows(6000, 0)
+    return scorer.fit_scorer(c, p, ok, scorer.ScorerConfig(1, 2),
+                             TrainConfig(epochs=80, batch_size=256, patience=10, seed=0))
+
+
+def test_a_scorer_ranks_fresh_candidates_by_their_success(fitted_scorer):
+    c, p, ok = uniform_rows(4000, 1)
+    s = scorer.score(fitted_scorer, c, p)
+    assert scorer.auc(s, ok) > 0.9
+    top = np.argsort(-s)[:len(s) // 20]
+    assert ok[top].mean() > 8 * ok.mean(), (ok[top].mean(), ok.mean())
+    with pytest.raises(ConfigError, match="at least 10 successes"):
+        scorer.fit_scorer(c[:100], p[:100], ok[:100] & False, scorer.ScorerConfig(1, 2))
+
+
+def test_checkpoint_round_trip_is_exact(fitted, fitted_scorer, tmp_path):
+    checkpoint.save(tmp_path / "ck", {"grasp": fitted}, "hook", SPEC,
+                    scorers={"grasp": fitted_scorer})
+    models, scorers, meta = checkpoint.load_with_scorers(tmp_path / "ck", "hook", SPEC)
+    c, p, _ = uniform_rows(50, 2)
+    np.testing.assert_array_equal(scorer.score(fitted_scorer, c, p),
+                                  scorer.score(scorers["grasp"], c, p))
+    with pytest.raises(CheckpointError, match="without a model"):
+        checkpoint.save(tmp_path / "bad", {"grasp": fitted}, "hook", SPEC,
+                        scorers={"contact": fitted_scorer})
     back = models["grasp"]
     for a, b in zip(jax.tree_util.tree_leaves(fitted.params),
                     jax.tree_util.tree_leaves(back.params), strict=True):

@@ -123,6 +123,16 @@ class Mixture:
         cat = lambda x, y: jax.numpy.concatenate([x, y], axis=1)  # noqa: E731
         return Samples(jax.tree.map(cat, a.params, b.params), cat(a.valid, b.valid))
 
+    @property
+    def scored(self) -> bool:
+        return bool(getattr(self.primary, "scored", False))
+
+    def score(self, scene: Scene, roles: Mapping[str, str], qpos: np.ndarray,
+              values: np.ndarray) -> np.ndarray | None:
+        """``primary``'s scores of candidates from either part (None if it has none)."""
+        fn = getattr(self.primary, "score", None)
+        return None if fn is None else fn(scene, roles, qpos, values)
+
 
 def check_count(n: int, what: str = "candidates per state") -> int:
     """``n`` if it is a positive int; :class:`ConfigError` otherwise."""
