@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from learn.training import Standardizer, TrainConfig
+from learn.training import Standardizer, TrainConfig, early_stopping
 from mjx_tamp.errors import ConfigError
 
 MIN_EACH = 10
@@ -111,23 +111,12 @@ def fit_scorer(context: np.ndarray, params: np.ndarray, ok: np.ndarray, config: 
         return optax.apply_updates(w, updates), s, value
 
     val_loss = jax.jit(loss)
-    bs = min(train.batch_size, len(tr))
-    best, best_w, since, epochs = np.inf, weights, 0, 0
-    for epoch in range(1, train.epochs + 1):
-        epochs = epoch
-        perm = rng.permutation(tr)
-        for i in range(0, len(perm) - bs + 1, bs):  # fixed batch shape: one compile
-            idx = perm[i:i + bs]
-            weights, state, _ = step(weights, state, z[idx], y[idx], weight[idx])
-        v = float(val_loss(weights, z[val], y[val], weight[val]))
-        if v < best - 1e-4:
-            best, best_w, since = v, weights, 0
-        else:
-            since += 1
-            if since >= train.patience:
-                break
+    best_w, best, history = early_stopping(
+        lambda w, s, idx: step(w, s, z[idx], y[idx], weight[idx]),
+        lambda w: float(val_loss(w, z[val], y[val], weight[val])), weights, state, tr, rng,
+        train)
     logits = np.asarray(net.apply(best_w, z[val]))
-    metrics = {"epochs": epochs, "best_val_loss": round(best, 4), "n_train": int(len(tr)),
+    metrics = {"epochs": len(history), "best_val_loss": round(best, 4), "n_train": int(len(tr)),
                "n_val": int(len(val)), "n_success": n_ok, "val_auc": round(auc(logits,
                                                                                   ok[val]), 4)}
     return FittedScorer(config, best_w, norm, metrics)

@@ -115,16 +115,30 @@ def fit(context: np.ndarray, params: np.ndarray, model_config: mdn.MDNConfig,
         return optax.apply_updates(w, updates), s, loss
 
     val_nll = jax.jit(nll)
-    bs = min(config.batch_size, len(tr))
+    best_w, best, history = early_stopping(
+        lambda w, s, idx: step(w, s, cz[idx], pz[idx]),
+        lambda w: float(val_nll(w, cz[val], pz[val])), weights, opt_state, tr, rng, config, log)
+    metrics = {"epochs": len(history), "best_val_nll": best, "train_nll": history[-1][0],
+               "n_train": int(len(tr)), "n_val": int(n_val),
+               "history": [[round(a, 4), round(b, 4)] for a, b in history]}
+    return Fitted(model_config, best_w, cn, pn, metrics)
+
+
+def early_stopping(step, validate, weights, opt_state, train_rows: np.ndarray,
+                   rng: np.random.Generator, config: TrainConfig, log=None):
+    """Epochs of minibatch ``step(weights, opt_state, rows) -> (weights, opt_state, loss)``
+    over ``train_rows`` until ``validate(weights)`` has not improved for ``config.patience``
+    epochs; returns (the best weights, their validation loss, [(train, validation)] per
+    epoch)."""
+    bs = min(config.batch_size, len(train_rows))
     best, best_w, since, history = np.inf, weights, 0, []
     for epoch in range(config.epochs):
-        perm = rng.permutation(tr)
+        perm = rng.permutation(train_rows)
         losses = []
         for i in range(0, len(perm) - bs + 1, bs):  # fixed batch shape: one compile
-            idx = perm[i:i + bs]
-            weights, opt_state, loss = step(weights, opt_state, cz[idx], pz[idx])
+            weights, opt_state, loss = step(weights, opt_state, perm[i:i + bs])
             losses.append(float(loss))
-        v = float(val_nll(weights, cz[val], pz[val]))
+        v = validate(weights)
         history.append((float(np.mean(losses)), v))
         if log is not None:
             log(epoch, history[-1])
@@ -134,10 +148,7 @@ def fit(context: np.ndarray, params: np.ndarray, model_config: mdn.MDNConfig,
             since += 1
             if since >= config.patience:
                 break
-    metrics = {"epochs": len(history), "best_val_nll": best, "train_nll": history[-1][0],
-               "n_train": int(len(tr)), "n_val": int(n_val),
-               "history": [[round(a, 4), round(b, 4)] for a, b in history]}
-    return Fitted(model_config, best_w, cn, pn, metrics)
+    return best_w, best, history
 
 
 def context_z(fitted: Fitted, context) -> jax.Array:
