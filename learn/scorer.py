@@ -5,7 +5,7 @@ failure, and for the hard steps failures are 95-99% of the rows. A small classif
 (class-balanced logistic loss, Adam, early stopping on a validation split) tells a good
 candidate from a bad one: on the hook's pull it separated one held-out self-play instance's
 successes from its failures with a median AUC of 0.94 over instances, and its top tenth of the
-generic candidates succeeded 6x as often as the rest. The planner rolls out the candidates it
+generic candidates succeeded 6x as often as all of them. The planner rolls out the candidates it
 scores highest first (:meth:`mjx_tamp.actions.Proposer.propose`).
 """
 
