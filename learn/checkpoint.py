@@ -39,17 +39,21 @@ def library_versions() -> dict[str, str]:
             "optax": optax.__version__, "mujoco": mujoco.__version__}
 
 
+def _norm_state(n: Standardizer) -> dict:
+    return {"mean": np.asarray(n.mean), "std": np.asarray(n.std)}
+
+
+def _norm(d: dict) -> Standardizer:
+    return Standardizer(np.asarray(d["mean"]), np.asarray(d["std"]))
+
+
 def _state(f: Fitted) -> dict:
-    return {"params": f.params,
-            "context_norm": {"mean": np.asarray(f.context_norm.mean),
-                             "std": np.asarray(f.context_norm.std)},
-            "param_norm": {"mean": np.asarray(f.param_norm.mean),
-                           "std": np.asarray(f.param_norm.std)}}
+    return {"params": f.params, "context_norm": _norm_state(f.context_norm),
+            "param_norm": _norm_state(f.param_norm)}
 
 
 def _scorer_state(f: FittedScorer) -> dict:
-    return {"params": f.params,
-            "norm": {"mean": np.asarray(f.norm.mean), "std": np.asarray(f.norm.std)}}
+    return {"params": f.params, "norm": _norm_state(f.norm)}
 
 
 def save(directory: str | Path, models: dict[str, Fitted], mechanism: str,
@@ -142,19 +146,14 @@ def load_with_scorers(directory: str | Path, mechanism: str | None = None,
             cfg = mdn.MDNConfig(m["context_dim"], m["param_dim"], m["components"],
                                 tuple(m["hidden"]))
             s = raw[slot]
-            models[slot] = Fitted(cfg, s["params"],
-                                  Standardizer(np.asarray(s["context_norm"]["mean"]),
-                                               np.asarray(s["context_norm"]["std"])),
-                                  Standardizer(np.asarray(s["param_norm"]["mean"]),
-                                               np.asarray(s["param_norm"]["std"])),
-                                  m.get("metrics", {}))
+            models[slot] = Fitted(cfg, s["params"], _norm(s["context_norm"]),
+                                  _norm(s["param_norm"]), m.get("metrics", {}))
         scorers = {}
         for slot, m in meta.get("scorers", {}).items():
             s = raw[slot]["scorer"]
             scorers[slot] = FittedScorer(
                 ScorerConfig(m["context_dim"], m["param_dim"], tuple(m["hidden"])),
-                s["params"], Standardizer(np.asarray(s["norm"]["mean"]),
-                                          np.asarray(s["norm"]["std"])), m.get("metrics", {}))
+                s["params"], _norm(s["norm"]), m.get("metrics", {}))
     except (KeyError, TypeError, ValueError, ConfigError) as exc:
         raise CheckpointError(f"{directory}: weights do not match meta.json ({exc})") from exc
     return models, scorers, meta

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from learn.training import Standardizer, TrainConfig, early_stopping
+from learn.training import Standardizer, TrainConfig, early_stopping, reach
 from mjx_tamp.errors import ConfigError
 
 MIN_EACH = 10
@@ -134,6 +134,5 @@ def score(fitted: FittedScorer, context: np.ndarray, params: np.ndarray) -> np.n
     """Success logits (B,) of (context (B, C), params (B, P)); inputs beyond the training
     data's reach are held at its bound (:meth:`Standardizer.bounded`)."""
     x = np.concatenate([np.asarray(context, np.float32), np.asarray(params, np.float32)], -1)
-    bound = float(np.sqrt(max(int(fitted.metrics.get("n_train", 2)), 2) - 1))
-    z = fitted.norm.bounded(jnp.asarray(x), bound)
+    z = fitted.norm.bounded(jnp.asarray(x), reach(fitted.metrics))
     return np.asarray(Classifier(fitted.config).apply(fitted.params, z), np.float64)

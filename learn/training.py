@@ -155,9 +155,15 @@ def context_z(fitted: Fitted, context) -> jax.Array:
     """Standardised contexts, bounded at sqrt(n_train - 1) deviations: no training row lies
     further from the mean than that (Samuelson's inequality), so every context within the
     training data's reach is the model's input unchanged, and only those beyond are held."""
-    n = fitted.metrics.get("n_train")
-    bound = float(np.sqrt(max(int(n), 2) - 1)) if n else np.inf
-    return fitted.context_norm.bounded(jnp.asarray(context, jnp.float32), bound)
+    return fitted.context_norm.bounded(jnp.asarray(context, jnp.float32),
+                                       reach(fitted.metrics))
+
+
+def reach(metrics: dict) -> float:
+    """sqrt(n_train - 1): by Samuelson's inequality no training row lies more standard
+    deviations from the mean (unbounded for a model whose metrics do not say n_train)."""
+    n = metrics.get("n_train")
+    return float(np.sqrt(max(int(n), 2) - 1)) if n else np.inf
 
 
 def sample(fitted: Fitted, key: jax.Array, context: np.ndarray, temperature: float = 1.0
