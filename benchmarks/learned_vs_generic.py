@@ -212,6 +212,8 @@ def main(argv=None) -> int:
                         "round); lowers the particles x steps floor for both samplers")
     p.add_argument("--temperature", type=float, default=1.0,
                    help="spread of the learned samplers' mixture components (1: as fitted)")
+    p.add_argument("--no-scorers", action="store_true",
+                   help="the learned samplers without their success scorers (an ablation)")
     p.add_argument("--loo-seeds", type=int, default=6, help="self-play seeds per object for "
                    "each leave-one-object-out checkpoint")
     p.add_argument("--loo-data", type=Path, default=Path("out/selfplay_loo"),
@@ -252,7 +254,8 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     header = {"machine": platform.platform(), "date": time.strftime("%Y-%m-%d"),
               "seeds": seeds, "particles": args.particles, "first_batch": args.first_batch,
-              "temperature": args.temperature, "budget": args.budget,
+              "temperature": args.temperature, "scorers": not args.no_scorers,
+              "budget": args.budget,
               "time_limit_s": args.time_limit,
               "command": " ".join(["python benchmarks/learned_vs_generic.py", *argv]),
               "mechanisms": args.mechanisms}
@@ -301,7 +304,8 @@ def main(argv=None) -> int:
                                    "generic")
             else:
                 generic = reused(stored, mech, split, objects, seeds, args.reuse_generic)
-            macro, samplers = load_mechanism(ck, mech, cfg.candidates, args.temperature)
+            macro, samplers = load_mechanism(ck, mech, cfg.candidates, args.temperature,
+                                             use_scorers=not args.no_scorers)
             learned = evaluate(mech, objects, seeds, cfg, macro, samplers, "learned")
             gs, gm, g1 = summary(generic)
             ls, lm, l1 = summary(learned)

@@ -28,6 +28,8 @@ MIN_EACH = 10
 MIN_AUC = 0.75
 """A scorer is kept only if it ranks its validation rows at least this well: the hook's target
 grasp, 455 winners and 17 failures, came to 0.34 (worse than chance)."""
+FOLDS = 3
+"""Instance folds of :func:`instance_auc`."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,6 +122,33 @@ def fit_scorer(context: np.ndarray, params: np.ndarray, ok: np.ndarray, config: 
                "n_val": int(len(val)), "n_success": n_ok, "val_auc": round(auc(logits,
                                                                                   ok[val]), 4)}
     return FittedScorer(config, best_w, norm, metrics)
+
+
+def instance_auc(context: np.ndarray, params: np.ndarray, ok: np.ndarray, instance: np.ndarray,
+                 config: ScorerConfig, train: TrainConfig = TrainConfig(),
+                 folds: int = FOLDS) -> float:
+    """How well a scorer ranks the candidates of instances it never saw: the instances are dealt
+    into ``folds`` folds, a scorer fit on the others scores each fold, and the result is the
+    median over held-out instances (with a success and a failure each) of their own AUC. The
+    planner ranks one instance's candidates against each other, so rows of the same instance
+    in both the training and the validation split (as in :func:`fit_scorer`) flatter it: the
+    poke's push scorer had a validation AUC of 0.81 and planned no better. NaN when no fold
+    can be held out (too few instances, or too few successes outside one)."""
+    ok, instance = np.asarray(ok, bool), np.asarray(instance)
+    ids = np.unique(instance)
+    mixed = [i for i in ids if 0 < ok[instance == i].sum() < (instance == i).sum()]
+    aucs = []
+    for f in range(folds):
+        held = np.isin(instance, mixed[f::folds])
+        rest = ~held
+        if not held.any() or min(ok[rest].sum(), (~ok[rest]).sum()) < MIN_EACH:
+            continue
+        fs = fit_scorer(context[rest], params[rest], ok[rest], config, train)
+        s = score(fs, np.asarray(context, np.float32)[held].reshape(int(held.sum()), -1),
+                  params[held])
+        aucs += [auc(s[instance[held] == i], ok[held][instance[held] == i])
+                 for i in mixed[f::folds]]
+    return round(float(np.median(aucs)), 4) if aucs else float("nan")
 
 
 def auc(scores: np.ndarray, ok: np.ndarray) -> float:

@@ -169,15 +169,19 @@ def collect(mechanism: str, macro: Macro, demo_roles: dict[str, str], out: str |
 
 
 def load(files: list[Path]) -> dict[int, dict[str, np.ndarray]]:
-    """Step index -> {"slot", "ctx" (N, C), "par" (N, P), "ok" (N,), "win" (N,)} over files."""
+    """Step index -> {"slot", "ctx" (N, C), "par" (N, P), "ok" (N,), "win" (N,), "inst" (N,)}
+    over files; "inst" is the row's file (instance) index in ``files``."""
     out: dict[int, dict] = {}
-    for f in files:
+    for i, f in enumerate(files):
         with np.load(f, allow_pickle=False) as z:
             head = json.loads(str(z["header"]))
             for k, slot in head["slots"].items():
                 k = int(k)
-                d = out.setdefault(k, {"slot": slot, "ctx": [], "par": [], "ok": [], "win": []})
+                d = out.setdefault(k, {"slot": slot, "ctx": [], "par": [], "ok": [], "win": [],
+                                       "inst": []})
                 for key in ("ctx", "par", "ok", "win"):
                     d[key].append(z[f"{key}{k}"])
+                d["inst"].append(np.full(len(d["ok"][-1]), i))
     return {k: {"slot": d["slot"], **{key: np.concatenate(d[key]) for key in
-                                      ("ctx", "par", "ok", "win")}} for k, d in out.items()}
+                                      ("ctx", "par", "ok", "win", "inst")}}
+            for k, d in out.items()}

@@ -17,6 +17,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 import envs
 from learn import checkpoint, mdn, scorer, selfplay
 from learn.features import FeatureSpec, context_dim, param_dim
@@ -55,6 +57,22 @@ def demo_problem(rec: Recording):
 
 def learned_name(mechanism: str, step: int) -> str:
     return f"learned:{mechanism}/{step}"
+
+
+def gated_scorer(d: dict, label: np.ndarray, config: scorer.ScorerConfig, train: TrainConfig):
+    """A step's success scorer, or None where it does not rank well enough: its validation
+    AUC and its median AUC on held-out instances (:func:`scorer.instance_auc`) must both reach
+    :data:`scorer.MIN_AUC`. Returns (scorer or None, {val_auc, instance_auc, verdict})."""
+    fs = scorer.fit_scorer(d["ctx"], d["par"], label, config, train)
+    why = {"val_auc": fs.metrics["val_auc"], "instance_auc": float("nan")}
+    if why["val_auc"] < scorer.MIN_AUC:
+        return None, {**why, "verdict": f"dropped (validation AUC below {scorer.MIN_AUC})"}
+    why["instance_auc"] = scorer.instance_auc(d["ctx"], d["par"], label, d["inst"], config,
+                                              train)
+    if not why["instance_auc"] >= scorer.MIN_AUC:  # NaN too: no evidence across instances
+        return None, {**why, "verdict": f"dropped (held-out-instance AUC not >= "
+                                        f"{scorer.MIN_AUC})"}
+    return fs, {**why, "verdict": "kept"}
 
 
 def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = LearnConfig(),
@@ -98,17 +116,15 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
                                 **{m: fitted.metrics[m] for m in ("epochs", "best_val_nll",
                                                                    "n_train", "n_val")}}
                 if config.scorers and min(n, len(use) - n) >= scorer.MIN_EACH:
-                    fs = scorer.fit_scorer(
-                        d["ctx"], d["par"], use,
-                        scorer.ScorerConfig(context_dim(slot), param_dim(slot, spec.version)),
-                        config.train)
-                    auc = fs.metrics["val_auc"]
-                    kept = auc >= scorer.MIN_AUC
-                    if kept:
+                    fs, why = gated_scorer(d, use, scorer.ScorerConfig(
+                        context_dim(slot), param_dim(slot, spec.version)), config.train)
+                    if fs is not None:
                         scorers[key] = fs
-                    metrics[key]["scorer_val_auc"] = auc
-                    log(f"  scorer: validation AUC {auc}, "
-                        f"{'kept' if kept else f'dropped (below {scorer.MIN_AUC})'}")
+                    metrics[key]["scorer_val_auc"] = why["val_auc"]
+                    metrics[key]["scorer_instance_auc"] = (None if np.isnan(why["instance_auc"])
+                                                         else why["instance_auc"])
+                    log(f"  scorer: validation AUC {why['val_auc']}, on held-out instances "
+                        f"{why['instance_auc']}: {why['verdict']}")
                 samplers = ((SlotKind(slot), learned_name(mechanism, k)),)
         steps.append(Step(st.schema, st.args, samplers))
     learned = Macro(macro.name, macro.params, tuple(steps))

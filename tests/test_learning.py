@@ -104,6 +104,36 @@ def test_a_scorer_ranks_fresh_candidates_by_their_success(fitted_scorer):
         scorer.fit_scorer(c[:100], p[:100], ok[:100] & False, scorer.ScorerConfig(1, 2))
 
 
+def instance_rows(general: bool, n_instances=12, rows=300, seed=0):
+    """Self-play-like rows: each instance one context and uniform parameters. ``general``: the
+    success rule of :func:`is_success`, the same for every instance; otherwise each instance
+    succeeds in its own square that no context predicts (a rule only memorised rows tell)."""
+    rng = np.random.default_rng(seed)
+    c = np.repeat(rng.uniform(-1, 1, (n_instances, 1)), rows, 0).astype(np.float32)
+    p = rng.uniform(-1, 1, (n_instances * rows, 2)).astype(np.float32)
+    instance = np.repeat(np.arange(n_instances), rows)
+    if general:
+        return c, p, is_success(c, p), instance
+    centre = rng.uniform(-0.7, 0.7, (n_instances, 2))[instance]
+    return c, p, np.all(np.abs(p - centre) < 0.2, -1), instance
+
+
+@pytest.mark.parametrize("general", [True, False])
+def test_held_out_instances_tell_a_rule_from_memorised_rows(general):
+    from learn.train import gated_scorer
+
+    c, p, ok, instance = instance_rows(general)
+    cfg = TrainConfig(epochs=80, batch_size=256, patience=10, seed=0)
+    fs, why = gated_scorer({"ctx": c, "par": p, "inst": instance}, ok,
+                           scorer.ScorerConfig(1, 2), cfg)
+    assert why["val_auc"] > 0.85, why  # rows of the training instances rank well either way
+    if general:
+        assert why["instance_auc"] > 0.85 and fs is not None, why
+    else:
+        assert why["instance_auc"] < 0.65 and fs is None, why
+        assert "held-out-instance" in why["verdict"]
+
+
 def test_checkpoint_round_trip_is_exact(fitted, fitted_scorer, tmp_path):
     checkpoint.save(tmp_path / "ck", {"grasp": fitted}, "hook", SPEC,
                     scorers={"grasp": fitted_scorer})

@@ -37,8 +37,11 @@ def test_self_play_goes_on_after_a_success_and_resumes(tmp_path):
         assert not (win & ~ok).any(), "a winner whose own step failed"
         # each solution is a fresh attempt with its own samples at every step
         assert win.sum() >= 2, f"step {k}: {win.sum()} winners from two solutions"
-    data = selfplay.load([path])
+    data = selfplay.load([path, path])
     assert set(data) == {int(k) for k in head["slots"]}
+    for k, d in data.items():  # each row knows its instance file
+        n = len(arrays[f"ok{k}"])
+        np.testing.assert_array_equal(d["inst"], np.repeat([0, 1], n))
     mtime = path.stat().st_mtime_ns
     assert selfplay.collect(MECHANISM, macro, demo.roles, tmp_path, cfg) == [path]
     assert path.stat().st_mtime_ns == mtime, "an instance on disk was collected again"
