@@ -26,8 +26,9 @@ from mjx_tamp.errors import ConfigError
 MIN_EACH = 10
 """A scorer needs at least this many successes and as many failures."""
 MIN_AUC = 0.75
-"""A scorer is kept only if it ranks its validation rows at least this well: the hook's target
-grasp, 455 winners and 17 failures, came to 0.34 (worse than chance)."""
+"""A scorer is kept only if it ranks its validation rows at least this well (the hook's target
+grasp, 455 winners and 17 failures, came to 0.34, worse than chance), and the candidates of
+held-out instances too (:func:`instance_auc`)."""
 FOLDS = 3
 """Instance folds of :func:`instance_auc`."""
 

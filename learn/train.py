@@ -59,6 +59,28 @@ def learned_name(mechanism: str, step: int) -> str:
     return f"learned:{mechanism}/{step}"
 
 
+def _self_play(mechanism, config, log, data_dir, t0):
+    """Demonstration -> induced macro -> self-play dataset (resumable); returns (macro, demo
+    problem, rows per step, and the times induction and self-play ended)."""
+    data_dir = Path(data_dir) if data_dir is not None else Path("out/selfplay") / mechanism
+    rec = Recording.load(DEMOS / f"{mechanism}.npz")
+    demo = demo_problem(rec)
+    macro = induce(mechanism, demo.scene, rec)
+    log(f"induced {mechanism}: " + " -> ".join(f"{s.schema}({', '.join(s.args)})"
+                                               for s in macro.steps))
+    t_ind = time.perf_counter()
+    files = selfplay.collect(mechanism, macro, demo.roles, data_dir,
+                             config.selfplay, progress=log)
+    return macro, demo, selfplay.load(files), t_ind - t0, time.perf_counter() - t_ind
+
+
+def _labels(d: dict) -> tuple[np.ndarray, str]:
+    """A step's rows to fit on: its winners, or its step successes where winners are few."""
+    if d["win"].sum() >= MIN_WINNERS:
+        return d["win"], "winners"
+    return d["ok"], "step successes"
+
+
 def gated_scorer(d: dict, label: np.ndarray, config: scorer.ScorerConfig, train: TrainConfig):
     """A step's success scorer, or None where it does not rank well enough: its validation
     AUC and its median AUC on held-out instances (:func:`scorer.instance_auc`) must both reach
@@ -81,17 +103,7 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
     dataset goes to ``data_dir`` (default ``out/selfplay/<mechanism>``; it is resumable)."""
     t0 = time.perf_counter()
     workdir = Path(workdir)
-    data_dir = Path(data_dir) if data_dir is not None else Path("out/selfplay") / mechanism
-    rec = Recording.load(DEMOS / f"{mechanism}.npz")
-    demo = demo_problem(rec)
-    macro = induce(mechanism, demo.scene, rec)
-    log(f"induced {mechanism}: " + " -> ".join(f"{s.schema}({', '.join(s.args)})"
-                                               for s in macro.steps))
-    t_ind = time.perf_counter()
-    files = selfplay.collect(mechanism, macro, demo.roles, data_dir,
-                             config.selfplay, progress=log)
-    data = selfplay.load(files)
-    t_sp = time.perf_counter()
+    macro, demo, data, t_ind, t_sp = _self_play(mechanism, config, log, data_dir, t0)
     spec = FeatureSpec()
     models, scorers, metrics, steps = {}, {}, {}, []
     for k, st in enumerate(macro.steps):
@@ -99,8 +111,7 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
         samplers = st.samplers
         if d is not None:
             win, ok = d["win"], d["ok"]
-            use = win if win.sum() >= MIN_WINNERS else ok
-            label = "winners" if win.sum() >= MIN_WINNERS else "step successes"
+            use, label = _labels(d)
             n = int(use.sum())
             log(f"step {k} {st.schema}: {len(ok)} samples, {int(ok.sum())} step successes, "
                 f"{int(win.sum())} winners; training on {n} {label}")
@@ -128,8 +139,8 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
                 samplers = ((SlotKind(slot), learned_name(mechanism, k)),)
         steps.append(Step(st.schema, st.args, samplers))
     learned = Macro(macro.name, macro.params, tuple(steps))
-    timing = {"induction_s": round(t_ind - t0, 2), "selfplay_s": round(t_sp - t_ind, 2),
-              "training_s": round(time.perf_counter() - t_sp, 2)}
+    timing = {"induction_s": round(t_ind, 2), "selfplay_s": round(t_sp, 2),
+              "training_s": round(time.perf_counter() - t0 - t_ind - t_sp, 2)}
     checkpoint.save(workdir, models, mechanism, spec.to_dict(),
                     {"macro": macro_to_json(learned), "metrics": metrics, "timing": timing,
                      "demo_roles": demo.roles,
@@ -139,6 +150,54 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
                     scorers)
     log(f"wrote {workdir} ({timing})")
     return workdir
+
+
+def add_scorers(mechanism: str, base: str | Path, workdir: str | Path,
+                config: LearnConfig = LearnConfig(), log=print,
+                data_dir: str | Path | None = None) -> Path:
+    """Keeps the mixture networks of checkpoint ``base`` and fits its success scorers afresh
+    on the self-play dataset of ``config`` (collected where missing); writes ``workdir``. A
+    scorer is fit on generic rollouts, so it does not depend on the networks: a dataset
+    collected later serves a checkpoint trained on an earlier one."""
+    t0 = time.perf_counter()
+    models, _, meta = checkpoint.load_with_scorers(base, mechanism)
+    _, _, data, t_ind, t_sp = _self_play(mechanism, config, log, data_dir, t0)
+    spec = FeatureSpec.from_dict(meta.get("feature_spec") or {})
+    scorers, metrics = {}, {k: dict(v) for k, v in meta.get("metrics", {}).items()}
+    for key in models:
+        k, slot = key.split(":")
+        d = data.get(int(k))
+        if d is None or d["slot"] != slot:
+            raise CheckpointError(f"{base}: step {key} has no rows of slot {slot!r} in the "
+                                  f"self-play data")
+        use, label = _labels(d)
+        m = metrics.setdefault(key, {})
+        for stale in ("scorer_val_auc", "scorer_instance_auc"):
+            m.pop(stale, None)
+        if min(int(use.sum()), int((~use).sum())) < scorer.MIN_EACH:
+            log(f"step {key}: {int(use.sum())} {label} of {len(use)} rows, no scorer")
+            continue
+        fs, why = gated_scorer(d, use, scorer.ScorerConfig(
+            context_dim(slot), param_dim(slot, spec.version)), config.train)
+        if fs is not None:
+            scorers[key] = fs
+        m["scorer_val_auc"] = why["val_auc"]
+        m["scorer_instance_auc"] = None if np.isnan(why["instance_auc"]) else why["instance_auc"]
+        log(f"step {key}: scorer on {int(use.sum())} {label} of {len(use)} rows, validation "
+            f"AUC {why['val_auc']}, on held-out instances {why['instance_auc']}: "
+            f"{why['verdict']}")
+    extra = {k: meta[k] for k in ("macro", "timing", "demo_roles", "selfplay") if k in meta}
+    extra["metrics"] = metrics
+    extra["scorers_from"] = {
+        "selfplay": {"seeds": list(config.selfplay.seeds),
+                     "objects": list(config.selfplay.objects),
+                     "procedural_seeds": list(config.selfplay.procedural_seeds)},
+        "timing": {"selfplay_s": round(t_sp, 2),
+                   "training_s": round(time.perf_counter() - t0 - t_ind - t_sp, 2)},
+        "networks_from": str(base)}
+    checkpoint.save(workdir, models, mechanism, meta["feature_spec"], extra, scorers)
+    log(f"wrote {workdir}: the networks of {base}, scorers for {sorted(scorers) or 'no step'}")
+    return Path(workdir)
 
 
 def load_mechanism(directory: str | Path, mechanism: str | None = None,
@@ -189,6 +248,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="seeds per procedural object (each seed a new shape; default --seeds)")
     p.add_argument("--particles", type=int, default=32)
     p.add_argument("--epochs", type=int, default=300)
+    p.add_argument("--scorers-for", type=Path, default=None, metavar="CHECKPOINT",
+                   help="keep this checkpoint's mixture networks and fit only its success "
+                        "scorers on the self-play data (written to --out)")
     p.add_argument("--attempts", type=int, default=selfplay.SelfPlayConfig().max_attempts,
                    help="skeleton attempts per self-play instance (more where a step rarely "
                         "succeeds, such as the hook's pull)")
@@ -202,8 +264,11 @@ def main(argv: list[str] | None = None) -> int:
                                         particles=args.particles))
         cfg = LearnConfig(selfplay=sp, train=dataclasses.replace(LearnConfig().train,
                                                                  epochs=args.epochs))
-        train_mechanism(args.mechanism, args.out or default_checkpoint(args.mechanism), cfg,
-                        data_dir=args.data)
+        out = args.out or default_checkpoint(args.mechanism)
+        if args.scorers_for is not None:
+            add_scorers(args.mechanism, args.scorers_for, out, cfg, data_dir=args.data)
+        else:
+            train_mechanism(args.mechanism, out, cfg, data_dir=args.data)
     except MjxTampError as exc:
         print(f"learn: error: {exc}", file=sys.stderr)
         return 2

@@ -6,13 +6,14 @@ from __future__ import annotations
 import dataclasses
 import json
 
+import jax
 import numpy as np
 import pytest
 
-from learn import selfplay
+from learn import checkpoint, selfplay
 from learn.induction import induce
-from learn.train import DEMOS, demo_problem, main
-from mjx_tamp.errors import ConfigError
+from learn.train import DEMOS, LearnConfig, add_scorers, default_checkpoint, demo_problem, main
+from mjx_tamp.errors import CheckpointError, ConfigError
 from mjx_tamp.sim.recording import Recording
 
 MECHANISM = "center_of_mass"  # two steps, solved within a few dozen samples
@@ -45,6 +46,21 @@ def test_self_play_goes_on_after_a_success_and_resumes(tmp_path):
     mtime = path.stat().st_mtime_ns
     assert selfplay.collect(MECHANISM, macro, demo.roles, tmp_path, cfg) == [path]
     assert path.stat().st_mtime_ns == mtime, "an instance on disk was collected again"
+    # scorers refit on this dataset keep the shipped networks, bit for bit
+    ck = add_scorers(MECHANISM, default_checkpoint(MECHANISM), tmp_path / "ck",
+                     LearnConfig(selfplay=cfg), data_dir=tmp_path, log=lambda *_: None)
+    assert path.stat().st_mtime_ns == mtime, "the dataset on disk was collected again"
+    base, _, _ = checkpoint.load_with_scorers(default_checkpoint(MECHANISM), MECHANISM)
+    models, scorers, meta = checkpoint.load_with_scorers(ck, MECHANISM)
+    assert meta["scorers_from"]["selfplay"]["seeds"] == [100]
+    assert set(scorers) <= set(models)  # 2 solutions: too few winners to fit any
+    for key in base:
+        for a, b in zip(jax.tree_util.tree_leaves(base[key].params),
+                        jax.tree_util.tree_leaves(models[key].params), strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    with pytest.raises(CheckpointError, match="not 'center_of_mass'"):
+        add_scorers(MECHANISM, default_checkpoint("lever"), tmp_path / "bad",
+                    LearnConfig(selfplay=cfg), data_dir=tmp_path, log=lambda *_: None)
     # the same directory under other settings is refused, not silently reused
     other = dataclasses.replace(cfg, solutions=3)
     with pytest.raises(ConfigError, match="solutions differ"):
