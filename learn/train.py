@@ -59,9 +59,10 @@ def learned_name(mechanism: str, step: int) -> str:
     return f"learned:{mechanism}/{step}"
 
 
-def _self_play(mechanism, config, log, data_dir, t0):
+def _self_play(mechanism, config, log, data_dir):
     """Demonstration -> induced macro -> self-play dataset (resumable); returns (macro, demo
-    problem, rows per step, and the times induction and self-play ended)."""
+    problem, rows per step, induction seconds, self-play seconds)."""
+    t0 = time.perf_counter()
     data_dir = Path(data_dir) if data_dir is not None else Path("out/selfplay") / mechanism
     rec = Recording.load(DEMOS / f"{mechanism}.npz")
     demo = demo_problem(rec)
@@ -97,13 +98,31 @@ def gated_scorer(d: dict, label: np.ndarray, config: scorer.ScorerConfig, train:
     return fs, {**why, "verdict": "kept"}
 
 
+def _step_scorer(d: dict, use: np.ndarray, slot: str, version: int, train: TrainConfig,
+                 metrics: dict, log, prefix: str):
+    """:func:`gated_scorer` of one step, or None (also where its rows hold too few successes
+    or failures); records both AUCs in the step's ``metrics`` and logs the verdict."""
+    n = int(use.sum())
+    if min(n, len(use) - n) < scorer.MIN_EACH:
+        log(f"{prefix}no scorer: {n} of {len(use)} rows to fit on")
+        return None
+    fs, why = gated_scorer(d, use, scorer.ScorerConfig(context_dim(slot),
+                                                       param_dim(slot, version)), train)
+    metrics["scorer_val_auc"] = why["val_auc"]
+    metrics["scorer_instance_auc"] = (None if np.isnan(why["instance_auc"])
+                                      else why["instance_auc"])
+    log(f"{prefix}scorer: validation AUC {why['val_auc']}, on held-out instances "
+        f"{why['instance_auc']}: {why['verdict']}")
+    return fs
+
+
 def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = LearnConfig(),
                     log=print, data_dir: str | Path | None = None) -> Path:
     """Runs the whole pipeline; returns the checkpoint directory ``workdir``. The self-play
     dataset goes to ``data_dir`` (default ``out/selfplay/<mechanism>``; it is resumable)."""
     t0 = time.perf_counter()
     workdir = Path(workdir)
-    macro, demo, data, t_ind, t_sp = _self_play(mechanism, config, log, data_dir, t0)
+    macro, demo, data, t_ind, t_sp = _self_play(mechanism, config, log, data_dir)
     spec = FeatureSpec()
     models, scorers, metrics, steps = {}, {}, {}, []
     for k, st in enumerate(macro.steps):
@@ -126,16 +145,10 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
                                 "n_winners": int(win.sum()), "trained_on": label,
                                 **{m: fitted.metrics[m] for m in ("epochs", "best_val_nll",
                                                                    "n_train", "n_val")}}
-                if config.scorers and min(n, len(use) - n) >= scorer.MIN_EACH:
-                    fs, why = gated_scorer(d, use, scorer.ScorerConfig(
-                        context_dim(slot), param_dim(slot, spec.version)), config.train)
-                    if fs is not None:
-                        scorers[key] = fs
-                    metrics[key]["scorer_val_auc"] = why["val_auc"]
-                    metrics[key]["scorer_instance_auc"] = (None if np.isnan(why["instance_auc"])
-                                                         else why["instance_auc"])
-                    log(f"  scorer: validation AUC {why['val_auc']}, on held-out instances "
-                        f"{why['instance_auc']}: {why['verdict']}")
+                fs = (_step_scorer(d, use, slot, spec.version, config.train, metrics[key],
+                                   log, "  ") if config.scorers else None)
+                if fs is not None:
+                    scorers[key] = fs
                 samplers = ((SlotKind(slot), learned_name(mechanism, k)),)
         steps.append(Step(st.schema, st.args, samplers))
     learned = Macro(macro.name, macro.params, tuple(steps))
@@ -161,7 +174,7 @@ def add_scorers(mechanism: str, base: str | Path, workdir: str | Path,
     collected later serves a checkpoint trained on an earlier one."""
     t0 = time.perf_counter()
     models, _, meta = checkpoint.load_with_scorers(base, mechanism)
-    _, _, data, t_ind, t_sp = _self_play(mechanism, config, log, data_dir, t0)
+    _, _, data, t_ind, t_sp = _self_play(mechanism, config, log, data_dir)
     spec = FeatureSpec.from_dict(meta.get("feature_spec") or {})
     scorers, metrics = {}, {k: dict(v) for k, v in meta.get("metrics", {}).items()}
     for key in models:
@@ -174,18 +187,10 @@ def add_scorers(mechanism: str, base: str | Path, workdir: str | Path,
         m = metrics.setdefault(key, {})
         for stale in ("scorer_val_auc", "scorer_instance_auc"):
             m.pop(stale, None)
-        if min(int(use.sum()), int((~use).sum())) < scorer.MIN_EACH:
-            log(f"step {key}: {int(use.sum())} {label} of {len(use)} rows, no scorer")
-            continue
-        fs, why = gated_scorer(d, use, scorer.ScorerConfig(
-            context_dim(slot), param_dim(slot, spec.version)), config.train)
+        fs = _step_scorer(d, use, slot, spec.version, config.train, m, log,
+                          f"step {key}, {int(use.sum())} {label} of {len(use)} rows: ")
         if fs is not None:
             scorers[key] = fs
-        m["scorer_val_auc"] = why["val_auc"]
-        m["scorer_instance_auc"] = None if np.isnan(why["instance_auc"]) else why["instance_auc"]
-        log(f"step {key}: scorer on {int(use.sum())} {label} of {len(use)} rows, validation "
-            f"AUC {why['val_auc']}, on held-out instances {why['instance_auc']}: "
-            f"{why['verdict']}")
     extra = {k: meta[k] for k in ("macro", "timing", "demo_roles", "selfplay") if k in meta}
     extra["metrics"] = metrics
     extra["scorers_from"] = {
