@@ -42,6 +42,7 @@ demo: sysdeps $(STAMP)
 # two processes, one after the other, the learning modules in the second.
 MJX_TESTS = tests/test_rollout.py tests/test_backend_agreement.py tests/test_sim_agreement.py
 LEARN_TESTS = tests/test_induction.py tests/test_learned_sampler.py tests/test_learning.py \
+	tests/test_evaluate.py \
 	tests/test_selfplay.py
 
 test: sysdeps $(STAMP)

@@ -25,7 +25,6 @@ earlier one's.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import platform
 import statistics
@@ -37,68 +36,18 @@ from pathlib import Path
 import envs
 from envs.macros import reference_macro
 from learn import checkpoint, selfplay
+from learn.evaluate import planner_config, solve_instances, summary
 from learn.train import LearnConfig, default_checkpoint, load_mechanism, train_mechanism
-from mjx_tamp.planner import Planner, PlannerConfig
 from mjx_tamp.sim.cache import enable_compilation_cache
 
 RESULTS = Path(__file__).parent / "results"
 HELD_OUT_SEEDS = 1000  # evaluation seeds start here; self-play uses 100 and up
 
 
-def evaluate(mechanism, objects, seeds, cfg, macro, samplers, label) -> list[dict]:
-    runs = []
-    for obj in objects:
-        for seed in seeds:
-            p = envs.make(mechanism, obj, seed)
-            r = Planner(p.scene, dataclasses.replace(cfg, seed=seed), samplers).solve(
-                p.state, p.goal, [macro])
-            print(f"  {mechanism} {obj} seed {seed} ({label}): success={r.success}, "
-                  f"{r.rolled_out} samples, {r.wall_s:.0f} s", flush=True)
-            runs.append({"obj": obj, "seed": seed, "success": r.success,
-                         "samples": r.rolled_out, "wall_s": round(r.wall_s, 1),
-                         "drawn": {k: v["candidates"] for k, v in r.sampler_counts.items()},
-                         "step_yield": step_yields(r.accounting)})
-    return runs
-
-
 def trained_objects(checkpoint_dir: Path, objects) -> tuple[str, ...]:
     """The objects a checkpoint's self-play used (its meta lists none when it used them all)."""
     meta = checkpoint.read_meta(checkpoint_dir)
     return tuple(meta.get("selfplay", {}).get("objects") or objects)
-
-
-def pooled(per_step: list) -> list[list[int]]:
-    """[rolled out, survived] per step index, summed over sequences of (rolled out, survived)
-    pairs, one pair per step."""
-    out: list[list[int]] = []
-    for seq in per_step:
-        for k, (n, s) in enumerate(seq):
-            if k == len(out):
-                out.append([0, 0])
-            out[k][0] += n
-            out[k][1] += s
-    return out
-
-
-def step_yields(accounting) -> list[list[int]]:
-    """[rolled out, survived] per step of the macro, summed over the solve's attempts."""
-    return pooled([[(st.rolled_out, st.survived) for st in attempt] for attempt in accounting])
-
-
-def one_at_a_time(runs) -> float | None:
-    """Rollouts a one-sample-at-a-time search would need per solution, from the pooled per-step
-    yields: sum over steps of rolled out / survived. Unlike samples to the first solution it
-    has no floor at particles x steps, so it shows a sampler's precision where a batch of
-    generic samples already holds a success; None if some step never survived."""
-    steps = pooled([r["step_yield"] for r in runs])
-    if not steps or any(s == 0 for _, s in steps):
-        return None
-    return round(sum(n / s for n, s in steps), 2)
-
-
-def summary(runs):
-    ok = [r["samples"] for r in runs if r["success"]]
-    return (len(ok) / len(runs), statistics.median(ok) if ok else None, one_at_a_time(runs))
 
 
 def plot(mechanism, generic, learned, path):
@@ -247,9 +196,7 @@ def main(argv=None) -> int:
     if args.combine:
         return combine(args.combine, args.out)
     enable_compilation_cache()
-    cfg = PlannerConfig(particles=args.particles, candidates=8, rounds=6, budget=args.budget,
-                        backend="mujoco", max_skeletons=1, grow_skeletons=False,
-                        time_limit_s=args.time_limit, first_batch=args.first_batch)
+    cfg = planner_config(args.budget, args.particles, args.time_limit, args.first_batch)
     seeds = list(range(HELD_OUT_SEEDS, HELD_OUT_SEEDS + args.seeds))
     argv = sys.argv[1:] if argv is None else list(argv)
     header = {"machine": platform.platform(), "date": time.strftime("%Y-%m-%d"),
@@ -300,13 +247,13 @@ def main(argv=None) -> int:
         for split, objects, ck, trained in splits:
             trained_on = sorted(trained)
             if stored is None:
-                generic = evaluate(mech, objects, seeds, cfg, reference_macro(mech), None,
-                                   "generic")
+                generic = solve_instances(mech, objects, seeds, cfg, reference_macro(mech),
+                                          None, "generic")
             else:
                 generic = reused(stored, mech, split, objects, seeds, args.reuse_generic)
             macro, samplers = load_mechanism(ck, mech, cfg.candidates, args.temperature,
                                              use_scorers=not args.no_scorers)
-            learned = evaluate(mech, objects, seeds, cfg, macro, samplers, "learned")
+            learned = solve_instances(mech, objects, seeds, cfg, macro, samplers, "learned")
             gs, gm, g1 = summary(generic)
             ls, lm, l1 = summary(learned)
             row = {"mechanism": mech, "split": split, "budget": args.budget,

@@ -112,6 +112,19 @@ def read_meta(directory: str | Path) -> dict:
     return meta
 
 
+def write_meta(directory: str | Path, meta: dict) -> Path:
+    """Rewrites a checkpoint's meta.json (a new macro or evaluation report beside the same
+    weights); refuses a meta whose weights hash is not that of the weights file there."""
+    directory = Path(directory)
+    wpath = directory / WEIGHTS
+    if not wpath.is_file():
+        raise CheckpointError(f"{directory}: {WEIGHTS} is missing")
+    if hashlib.sha256(wpath.read_bytes()).hexdigest() != meta.get("weights_sha256"):
+        raise CheckpointError(f"{directory}: this meta.json belongs to other weights")
+    (directory / META).write_text(json.dumps(meta, indent=2, default=_json_default))
+    return directory
+
+
 def load(directory: str | Path, mechanism: str | None = None,
          feature_spec: dict | None = None) -> tuple[dict[str, Fitted], dict]:
     """Reads a checkpoint; returns (slot -> Fitted, meta). Checks mechanism and feature spec

@@ -1,12 +1,15 @@
-"""Learn one mechanism end to end: demonstration -> induction -> self-play -> samplers.
+"""Learn a mechanism: demonstration -> induction -> self-play -> samplers -> evaluation.
 
 ``python -m learn.train --mechanism hook`` (or ``mjx-tamp learn hook``) reads the shipped
 demonstration ``envs/demos/<mechanism>.npz``, induces the macro, runs self-play on training
 instances, fits one mixture density network per continuous slot of the macro's steps on the
 samples that reached the goal (or, while those are few, on those whose step succeeded), and
 writes a versioned checkpoint directory: weights, the macro (with its steps naming the learned
-samplers), the feature specification, library versions and training metrics.
-:func:`load_mechanism` turns a checkpoint back into what the planner takes.
+samplers), the feature specification, library versions and training metrics. It then solves
+validation seeds with the checkpoint (``--eval-seeds``; :mod:`learn.evaluate`) and records the
+report, and with ``--select-steps`` keeps a step's learned sampler only where the planner spends
+fewer samples with it than with the generic one. :func:`load_mechanism` turns a checkpoint back
+into what the planner takes.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 import envs
-from learn import checkpoint, mdn, scorer, selfplay
+from learn import checkpoint, evaluate, mdn, scorer, selfplay
 from learn.features import FeatureSpec, context_dim, param_dim
 from learn.induction import induce, macro_from_json, macro_to_json
 from learn.sampler import LearnedSampler
@@ -46,6 +49,8 @@ class LearnConfig:
     components: int = 8
     hidden: tuple[int, ...] = (128, 128)
     scorers: bool = True  # fit a success classifier per slot, on its successes and failures
+    eval_seeds: int = 0  # validation seeds per object solved after training (learn.evaluate)
+    select_steps: bool = False  # and keep a step learned only where that spends fewer samples
 
 
 def demo_problem(rec: Recording):
@@ -162,6 +167,9 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
                                   "procedural_seeds": list(config.selfplay.procedural_seeds)}},
                     scorers)
     log(f"wrote {workdir} ({timing})")
+    if config.eval_seeds:
+        evaluate.evaluate_checkpoint(workdir, mechanism, config.eval_seeds, config.select_steps,
+                                     out=workdir, log=log)
     return workdir
 
 
@@ -256,6 +264,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scorers-for", type=Path, default=None, metavar="CHECKPOINT",
                    help="keep this checkpoint's mixture networks and fit only its success "
                         "scorers on the self-play data (written to --out)")
+    p.add_argument("--eval-seeds", type=int, default=1,
+                   help="validation seeds per object solved with the new checkpoint, its report "
+                        "in meta.json (0: none; python -m learn.evaluate does it later)")
+    p.add_argument("--select-steps", action="store_true",
+                   help="on those seeds, put each learned step back on the generic sampler in "
+                        "turn and keep that where it spends fewer samples")
     p.add_argument("--attempts", type=int, default=selfplay.SelfPlayConfig().max_attempts,
                    help="skeleton attempts per self-play instance (more where a step rarely "
                         "succeeds, such as the hook's pull)")
@@ -267,8 +281,12 @@ def main(argv: list[str] | None = None) -> int:
             max_attempts=args.attempts,
             planner=dataclasses.replace(selfplay.SelfPlayConfig().planner,
                                         particles=args.particles))
+        if args.eval_seeds < 0 or (args.select_steps and not args.eval_seeds):
+            raise ConfigError(f"--eval-seeds must be >= 1 with --select-steps and >= 0 "
+                              f"otherwise, got {args.eval_seeds}")
         cfg = LearnConfig(selfplay=sp, train=dataclasses.replace(LearnConfig().train,
-                                                                 epochs=args.epochs))
+                                                                 epochs=args.epochs),
+                          eval_seeds=args.eval_seeds, select_steps=args.select_steps)
         out = args.out or default_checkpoint(args.mechanism)
         if args.scorers_for is not None:
             add_scorers(args.mechanism, args.scorers_for, out, cfg, data_dir=args.data)

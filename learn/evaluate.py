@@ -1,0 +1,219 @@
+"""Evaluate a checkpoint on instances it never trained on, and choose per step between its
+learned sampler and the generic one by what the planner spends.
+
+A learned sampler is not better than the generic one at every step: the lever's learned weight
+grasp kept 54-60% of its rollouts where the generic one keeps 84%. Which one pays is decided
+here end to end, on validation seeds (:data:`EVAL_SEEDS` and up, apart from self-play's 100 and
+the benchmark's 1000): :func:`select_steps` puts each learned step back on the generic sampler
+in turn and keeps the change where the median samples to the first solution fall by at least
+:data:`MIN_GAIN` without fewer instances solved. The weights stay in the checkpoint; only the
+macro stops naming the steps put back.
+
+    python -m learn.evaluate --mechanism lever                      # evaluate, print a table
+    python -m learn.evaluate --mechanism lever --select --out D     # and write D with the choice
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import shutil
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import envs
+from learn import checkpoint
+from learn.induction import macro_to_json
+from mjx_tamp.errors import ConfigError, MjxTampError
+from mjx_tamp.planner import Planner, PlannerConfig
+from mjx_tamp.symbolic import Macro
+
+EVAL_SEEDS = 500
+MIN_GAIN = 0.9
+"""A step goes back to the generic sampler only where that takes the median to at most this
+fraction of what it was: a few validation instances are noisy, and a tie keeps the learned."""
+
+
+def _print(msg: str) -> None:
+    print(msg, flush=True)
+
+
+def planner_config(budget: int = 2000, particles: int = 8, time_limit_s: float = 150.0,
+                   first_batch: int | None = None) -> PlannerConfig:
+    """The settings evaluations plan with: the macro's skeleton alone, native rollouts."""
+    return PlannerConfig(particles=particles, candidates=8, rounds=6, budget=budget,
+                         backend="mujoco", max_skeletons=1, grow_skeletons=False,
+                         time_limit_s=time_limit_s, first_batch=first_batch)
+
+
+def solve_instances(mechanism: str, objects, seeds, cfg: PlannerConfig, macro: Macro,
+                    samplers, label: str, log=_print) -> list[dict]:
+    """One solve of ``macro`` per (object, seed); per run its success, rolled-out samples,
+    wall time, candidates drawn per sampler and per-step [rolled out, survived]."""
+    runs = []
+    for obj in objects:
+        for seed in seeds:
+            p = envs.make(mechanism, obj, seed)
+            r = Planner(p.scene, dataclasses.replace(cfg, seed=seed), samplers).solve(
+                p.state, p.goal, [macro])
+            log(f"  {mechanism} {obj} seed {seed} ({label}): success={r.success}, "
+                f"{r.rolled_out} samples, {r.wall_s:.0f} s")
+            runs.append({"obj": obj, "seed": seed, "success": r.success,
+                         "samples": r.rolled_out, "wall_s": round(r.wall_s, 1),
+                         "drawn": {k: v["candidates"] for k, v in r.sampler_counts.items()},
+                         "step_yield": step_yields(r.accounting)})
+    return runs
+
+
+def pooled(per_step: list) -> list[list[int]]:
+    """[rolled out, survived] per step index, summed over sequences of (rolled out, survived)
+    pairs, one pair per step."""
+    out: list[list[int]] = []
+    for seq in per_step:
+        for k, (n, s) in enumerate(seq):
+            if k == len(out):
+                out.append([0, 0])
+            out[k][0] += n
+            out[k][1] += s
+    return out
+
+
+def step_yields(accounting) -> list[list[int]]:
+    """[rolled out, survived] per step of the macro, summed over the solve's attempts."""
+    return pooled([[(st.rolled_out, st.survived) for st in attempt] for attempt in accounting])
+
+
+def one_at_a_time(runs) -> float | None:
+    """Rollouts a one-sample-at-a-time search would need per solution, from the pooled per-step
+    yields: sum over steps of rolled out / survived. Unlike samples to the first solution it
+    has no floor at particles x steps, so it shows a sampler's precision where a batch of
+    generic samples already holds a success; None if some step never survived."""
+    steps = pooled([r["step_yield"] for r in runs])
+    if not steps or any(s == 0 for _, s in steps):
+        return None
+    return round(sum(n / s for n, s in steps), 2)
+
+
+def summary(runs):
+    """(fraction solved, median samples of the solved runs or None, one at a time)."""
+    ok = [r["samples"] for r in runs if r["success"]]
+    return (len(ok) / len(runs), statistics.median(ok) if ok else None, one_at_a_time(runs))
+
+
+def cost(runs, budget: int) -> tuple[int, float]:
+    """(instances not solved, median samples with an unsolved instance counted as the whole
+    budget): lower is better, in that order."""
+    return (sum(not r["success"] for r in runs),
+            float(statistics.median(r["samples"] if r["success"] else budget for r in runs)))
+
+
+def with_generic(macro: Macro, steps) -> Macro:
+    """``macro`` with the given step indices back on the generic samplers."""
+    return dataclasses.replace(macro, steps=tuple(
+        dataclasses.replace(s, samplers=()) if k in steps else s
+        for k, s in enumerate(macro.steps)))
+
+
+def learned_steps(macro: Macro) -> list[int]:
+    return [k for k, s in enumerate(macro.steps) if s.samplers]
+
+
+def select_steps(evaluate_macro, macro: Macro, budget: int, log=_print) -> tuple[Macro, dict]:
+    """Greedy, step by step: put each learned step of ``macro`` on the generic sampler and keep
+    that where the solved count does not fall and the median (unsolved counted as ``budget``)
+    falls to at most :data:`MIN_GAIN` of the best so far. ``evaluate_macro(macro, label)``
+    returns the runs of one configuration. A step ``macro`` already leaves generic stays so.
+    Returns (chosen macro, report)."""
+    best_runs = evaluate_macro(macro, "learned")
+    best, generic = cost(best_runs, budget), []
+    tried = [{"generic_steps": [], "failed": best[0], "median": best[1]}]
+    log(f"as the checkpoint has it: {best[0]} unsolved, median {best[1]}")
+    for k in learned_steps(macro):
+        trial = generic + [k]
+        c = cost(evaluate_macro(with_generic(macro, trial), f"generic steps {trial}"), budget)
+        keep = c[0] <= best[0] and c[1] <= MIN_GAIN * best[1]
+        tried.append({"generic_steps": trial, "failed": c[0], "median": c[1], "kept": keep})
+        log(f"step {k} generic (with {generic or 'none'}): {c[0]} unsolved, median {c[1]}: "
+            f"{'kept' if keep else 'learned stays'}")
+        if keep:
+            best, generic = c, trial
+    return with_generic(macro, generic), {"generic_steps": generic, "tried": tried}
+
+
+def evaluate_checkpoint(directory: str | Path, mechanism: str, seeds: int = 2,
+                        select: bool = False, out: str | Path | None = None,
+                        cfg: PlannerConfig | None = None, log=_print) -> dict:
+    """Solves ``seeds`` validation seeds per trained object with the checkpoint's macro (and,
+    with ``select``, with its steps put back on the generic sampler in turn); writes the
+    report (and the chosen macro) into ``out``'s meta.json, ``out`` a copy of ``directory``
+    unless they are the same. Returns the report."""
+    from learn.train import load_mechanism  # train imports this module
+
+    if seeds < 1:
+        raise ConfigError(f"evaluation seeds must be at least 1, got {seeds}")
+    t0 = time.perf_counter()
+    cfg = cfg or planner_config()
+    meta = checkpoint.read_meta(directory)
+    objects = tuple(meta.get("selfplay", {}).get("objects") or envs.variants(mechanism))
+    objects = tuple(o for o in objects if o in envs.variants(mechanism))
+    seed_list = list(range(EVAL_SEEDS, EVAL_SEEDS + seeds))
+    macro, samplers = load_mechanism(directory, mechanism, cfg.candidates)
+
+    def evaluate_macro(m, label):
+        return solve_instances(mechanism, objects, seed_list, cfg, m, samplers, label, log)
+
+    if select:
+        chosen, report = select_steps(evaluate_macro, macro, cfg.budget, log)
+    else:
+        runs = evaluate_macro(macro, "learned")
+        n_failed, median = cost(runs, cfg.budget)
+        chosen, report = macro, {"tried": [{"generic_steps": [], "failed": n_failed,
+                                            "median": median}]}
+    report.update({"generic_steps": [k for k, s in enumerate(chosen.steps) if not s.samplers],
+                   "objects": list(objects), "seeds": seed_list, "budget": cfg.budget,
+                   "particles": cfg.particles, "first_batch": cfg.first_batch,
+                   "evaluation_s": round(time.perf_counter() - t0, 1),
+                   "date": time.strftime("%Y-%m-%d")})
+    if out is not None:
+        out = Path(out)
+        if out.resolve() != Path(directory).resolve():
+            shutil.copytree(directory, out, dirs_exist_ok=True)
+        meta["macro"] = macro_to_json(chosen)
+        meta["evaluation"] = report
+        checkpoint.write_meta(out, meta)
+        log(f"wrote {out} (steps on the generic sampler: {report['generic_steps']})")
+    return report
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m learn.evaluate",
+                                description=__doc__.split("\n")[0])
+    p.add_argument("--mechanism", required=True, choices=envs.ALL)
+    p.add_argument("--checkpoint", type=Path, default=None,
+                   help="checkpoint directory (default: the shipped one)")
+    p.add_argument("--seeds", type=int, default=2, help="validation seeds per trained object")
+    p.add_argument("--select", action="store_true",
+                   help="put each learned step back on the generic sampler in turn and keep "
+                        "what lowers the median samples (needs --out)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="write the checkpoint with the report (and the choice) here")
+    args = p.parse_args(argv)
+    if args.select and args.out is None:
+        p.error("--select needs --out (the checkpoint to write)")
+    from learn.train import default_checkpoint
+    from mjx_tamp.sim.cache import enable_compilation_cache
+
+    enable_compilation_cache()
+    try:
+        evaluate_checkpoint(args.checkpoint or default_checkpoint(args.mechanism),
+                            args.mechanism, args.seeds, args.select, args.out)
+    except MjxTampError as exc:
+        print(f"evaluate: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

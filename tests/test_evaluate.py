@@ -1,0 +1,93 @@
+"""Evaluating a checkpoint on validation seeds, and choosing per step between its learned
+sampler and the generic one (learn.evaluate)."""
+
+import json
+import shutil
+
+import pytest
+
+from learn import evaluate
+from learn.train import default_checkpoint, load_mechanism
+from mjx_tamp.errors import CheckpointError
+from mjx_tamp.symbolic import Macro, SlotKind, Step
+
+
+def _macro() -> Macro:
+    return Macro("m", (("?a", "movable"),), tuple(
+        Step(schema, ("?a",), ((slot, f"learned:m/{k}"),))
+        for k, (schema, slot) in enumerate([("grasp", SlotKind.GRASP),
+                                            ("place", SlotKind.PLACEMENT),
+                                            ("grasp", SlotKind.GRASP)])))
+
+
+def test_a_step_goes_generic_only_where_that_spends_fewer_samples_and_solves_as_many():
+    """Step 0 on the generic sampler cuts the median from 40 to 30: kept. Step 1 then gives
+    29, less than the 10% gain asked: learned. Step 2 gives 20 but loses an instance:
+    learned."""
+    by_generic = {(): (0, 40), (0,): (0, 30), (0, 1): (0, 29), (0, 2): (1, 20)}
+    seen = []
+
+    def evaluate_macro(macro, label):
+        generic = tuple(k for k, s in enumerate(macro.steps) if not s.samplers)
+        seen.append(generic)
+        failed, median = by_generic[generic]
+        return ([{"success": True, "samples": median}] * 3
+                + [{"success": False, "samples": 5}] * failed)
+
+    chosen, report = evaluate.select_steps(evaluate_macro, _macro(), budget=2000,
+                                           log=lambda _: None)
+    assert seen == [(), (0,), (0, 1), (0, 2)]
+    assert report["generic_steps"] == [0]
+    assert [bool(s.samplers) for s in chosen.steps] == [False, True, True]
+    assert chosen.steps[1:] == _macro().steps[1:]
+    assert [t.get("kept") for t in report["tried"]] == [None, True, False, False]
+
+    seen.clear()  # a step the checkpoint already leaves generic is not tried again
+    by_generic.update({(1,): (0, 40), (0, 1): (0, 30), (0, 1, 2): (0, 35)})
+    chosen, _ = evaluate.select_steps(evaluate_macro, evaluate.with_generic(_macro(), [1]),
+                                      budget=2000, log=lambda _: None)
+    assert seen == [(1,), (0, 1), (0, 1, 2)]
+    assert [bool(s.samplers) for s in chosen.steps] == [False, False, True]
+
+
+def test_an_unsolved_instance_counts_as_the_whole_budget():
+    runs = [{"success": True, "samples": 10}, {"success": False, "samples": 3},
+            {"success": False, "samples": 7}]
+    assert evaluate.cost(runs, budget=2000) == (2, 2000.0)
+
+
+@pytest.mark.slow
+def test_an_evaluation_is_written_beside_the_same_weights(tmp_path):
+    """The shipped center_of_mass on one validation seed per object: every instance solved
+    (its held-out record is 60 of 60), the report in the copy's meta.json, the weights and the
+    macro unchanged."""
+    src = default_checkpoint("center_of_mass")
+    out = tmp_path / "ck"
+    report = evaluate.evaluate_checkpoint(src, "center_of_mass", seeds=1, out=out,
+                                          log=lambda _: None)
+    assert report["objects"] == ["plate", "calculator", "document"]
+    assert report["seeds"] == [evaluate.EVAL_SEEDS]
+    assert report["tried"][0]["failed"] == 0 and report["tried"][0]["median"] < 2000
+    assert report["generic_steps"] == []
+    assert (out / "weights.msgpack").read_bytes() == (src / "weights.msgpack").read_bytes()
+    assert json.loads((out / "meta.json").read_text())["evaluation"] == report
+    assert load_mechanism(out, "center_of_mass")[0] == load_mechanism(src, "center_of_mass")[0]
+
+
+def test_a_meta_of_other_weights_is_not_written(tmp_path):
+    ck = tmp_path / "ck"
+    shutil.copytree(default_checkpoint("lever"), ck)
+    meta = json.loads((ck / "meta.json").read_text())
+    meta["weights_sha256"] = "0" * 64
+    with pytest.raises(CheckpointError, match="other weights"):
+        evaluate.checkpoint.write_meta(ck, meta)
+
+
+def test_bad_evaluation_settings_are_refused(capsys):
+    from learn import train
+
+    assert train.main(["--mechanism", "lever", "--select-steps", "--eval-seeds", "0"]) == 2
+    assert "--eval-seeds must be >= 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        evaluate.main(["--mechanism", "lever", "--select"])
+    assert "--select needs --out" in capsys.readouterr().err
