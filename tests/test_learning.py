@@ -218,7 +218,9 @@ def test_shipped_checkpoints_have_a_learned_sampler_for_every_step(mechanism, sc
     """The hook's pull and the edge's grasp were left to the generic samplers while self-play
     kept fewer than 10 successes of them, and slope_blocker's first three steps were fit on step
     successes (its winners were below the bound of 40 then); a retrain that loses any step's
-    model, or fits one on anything but goal-reaching samples, fails here."""
+    model, or fits one on anything but goal-reaching samples, fails here. A step plans with its
+    model unless the checkpoint's evaluation on validation seeds put it back on the generic
+    sampler (learn.evaluate.select_steps), which meta.json then records."""
     from learn.train import default_checkpoint, load_mechanism
 
     macro, samplers = load_mechanism(default_checkpoint(mechanism), mechanism)
@@ -226,7 +228,10 @@ def test_shipped_checkpoints_have_a_learned_sampler_for_every_step(mechanism, sc
     meta = json.loads((default_checkpoint(mechanism) / "meta.json").read_text())
     fit_on = {key: m["trained_on"] for key, m in meta["metrics"].items()}
     assert len(fit_on) == len(schemas) and set(fit_on.values()) == {"winners"}, fit_on
+    generic = meta.get("evaluation", {}).get("generic_steps", [])
+    assert len(generic) < len(schemas)
     for k, step in enumerate(macro.steps):
         name = f"learned:{mechanism}/{k}"
-        assert list(dict(step.samplers).values()) == [name], (k, step.samplers)
         assert name in samplers
+        want = [] if k in generic else [name]
+        assert list(dict(step.samplers).values()) == want, (k, step.samplers)
