@@ -1,15 +1,14 @@
-"""Evaluate a checkpoint on instances it never trained on, and choose per step between its
-learned sampler and the generic one by what the planner spends.
+"""Evaluate a checkpoint on validation seeds; choose per step between learned and generic.
 
-A learned sampler is not better than the generic one at every step: the lever's learned weight
-grasp kept 54-60% of its rollouts where the generic one keeps 84%. Which one pays is decided
-here end to end, on validation seeds (:data:`EVAL_SEEDS` and up, apart from self-play's 100 and
-the benchmark's 1000): :func:`select_steps` puts each learned step back on the generic sampler
-in turn and keeps the change where the median samples to the first solution fall by at least
-:data:`MIN_GAIN` without fewer instances solved. The weights stay in the checkpoint; only the
-macro stops naming the steps put back.
+A checkpoint is solved on instances it never trained on (:data:`EVAL_SEEDS` and up, apart from
+self-play's 100 and the benchmark's 1000). A learned sampler is not better than the generic one
+at every step: the lever's learned weight grasp kept 54-60% of its rollouts where the generic
+one keeps 84%. Which one pays is decided end to end: :func:`select_steps` puts each learned step
+back on the generic sampler in turn and keeps the change where the median samples to the first
+solution fall to :data:`MIN_GAIN` of the best so far or below, with no more instances unsolved.
+The weights stay in the checkpoint; only the macro stops naming the steps put back.
 
-    python -m learn.evaluate --mechanism lever                      # evaluate, print a table
+    python -m learn.evaluate --mechanism lever                      # every solve, the median
     python -m learn.evaluate --mechanism lever --select --out D     # and write D with the choice
 """
 
@@ -169,6 +168,7 @@ def evaluate_checkpoint(directory: str | Path, mechanism: str, seeds: int = 2,
     else:
         runs = evaluate_macro(macro, "learned")
         n_failed, median = cost(runs, cfg.budget)
+        log(f"{len(runs) - n_failed} of {len(runs)} solved, median {median} samples")
         chosen, report = macro, {"tried": [{"generic_steps": [], "failed": n_failed,
                                             "median": median}]}
     report.update({"generic_steps": [k for k, s in enumerate(chosen.steps) if not s.samplers],

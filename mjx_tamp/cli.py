@@ -231,7 +231,8 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--backend", choices=("auto", "mjx", "mujoco"), default="auto")
     pr.add_argument("--out", default=None)
     pr.set_defaults(func=_cmd_probe)
-    lrn = sub.add_parser("learn", help="demonstration -> mechanism -> self-play -> samplers")
+    lrn = sub.add_parser("learn", help="demonstration -> mechanism -> self-play -> samplers "
+                                       "-> evaluation")
     lrn.add_argument("mechanism")
     lrn.add_argument("rest", nargs=argparse.REMAINDER, help="options of python -m learn.train")
     lrn.set_defaults(func=lambda a: __import__("learn.train", fromlist=["main"]).main(
