@@ -141,6 +141,14 @@ def select_steps(evaluate_macro, macro: Macro, budget: int, log=_print) -> tuple
     return with_generic(macro, generic), {"generic_steps": generic, "tried": tried}
 
 
+def evaluated_objects(meta: dict, mechanism: str) -> tuple[str, ...]:
+    """The named objects a checkpoint trained on (all of the mechanism's when its meta lists
+    none, or only procedural shapes, which have no fixed instance to solve)."""
+    named = tuple(envs.variants(mechanism))
+    trained = meta.get("selfplay", {}).get("objects") or named
+    return tuple(o for o in trained if o in named) or named
+
+
 def evaluate_checkpoint(directory: str | Path, mechanism: str, seeds: int = 2,
                         select: bool = False, out: str | Path | None = None,
                         cfg: PlannerConfig | None = None, log=_print) -> dict:
@@ -155,8 +163,7 @@ def evaluate_checkpoint(directory: str | Path, mechanism: str, seeds: int = 2,
     t0 = time.perf_counter()
     cfg = cfg or planner_config()
     meta = checkpoint.read_meta(directory)
-    objects = tuple(meta.get("selfplay", {}).get("objects") or envs.variants(mechanism))
-    objects = tuple(o for o in objects if o in envs.variants(mechanism))
+    objects = evaluated_objects(meta, mechanism)
     seed_list = list(range(EVAL_SEEDS, EVAL_SEEDS + seeds))
     macro, samplers = load_mechanism(directory, mechanism, cfg.candidates)
 

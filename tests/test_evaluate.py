@@ -50,6 +50,15 @@ def test_a_step_goes_generic_only_where_that_spends_fewer_samples_and_solves_as_
     assert [bool(s.samplers) for s in chosen.steps] == [False, False, True]
 
 
+def test_the_objects_evaluated_are_the_named_ones_trained_on():
+    named = ["plate", "calculator", "caliper", "document"]
+    assert evaluate.evaluated_objects({"selfplay": {"objects": []}}, "edge") == tuple(named)
+    assert evaluate.evaluated_objects({"selfplay": {"objects": ["document", "random_flat"]}},
+                                      "edge") == ("document",)
+    assert evaluate.evaluated_objects({"selfplay": {"objects": ["random_flat"]}},
+                                      "edge") == tuple(named)
+
+
 def test_an_unsolved_instance_counts_as_the_whole_budget():
     runs = [{"success": True, "samples": 10}, {"success": False, "samples": 3},
             {"success": False, "samples": 7}]
