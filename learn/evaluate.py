@@ -119,6 +119,10 @@ def learned_steps(macro: Macro) -> list[int]:
     return [k for k, s in enumerate(macro.steps) if s.samplers]
 
 
+def generic_steps(macro: Macro) -> list[int]:
+    return [k for k, s in enumerate(macro.steps) if not s.samplers]
+
+
 def select_steps(evaluate_macro, macro: Macro, budget: int, log=_print) -> tuple[Macro, dict]:
     """Greedy, step by step: put each learned step of ``macro`` on the generic sampler and keep
     that where the solved count does not fall and the median (unsolved counted as ``budget``)
@@ -127,18 +131,21 @@ def select_steps(evaluate_macro, macro: Macro, budget: int, log=_print) -> tuple
     Returns (chosen macro, report)."""
     best_runs = evaluate_macro(macro, "learned")
     best, generic = cost(best_runs, budget), []
-    tried = [{"generic_steps": [], "failed": best[0], "median": best[1]}]
+    tried = [{"generic_steps": generic_steps(macro), "failed": best[0], "median": best[1]}]
     log(f"as the checkpoint has it: {best[0]} unsolved, median {best[1]}")
     for k in learned_steps(macro):
         trial = generic + [k]
-        c = cost(evaluate_macro(with_generic(macro, trial), f"generic steps {trial}"), budget)
+        candidate = with_generic(macro, trial)
+        c = cost(evaluate_macro(candidate, f"generic steps {trial}"), budget)
         keep = c[0] <= best[0] and c[1] <= MIN_GAIN * best[1]
-        tried.append({"generic_steps": trial, "failed": c[0], "median": c[1], "kept": keep})
+        tried.append({"generic_steps": generic_steps(candidate), "failed": c[0], "median": c[1],
+                      "kept": keep})
         log(f"step {k} generic (with {generic or 'none'}): {c[0]} unsolved, median {c[1]}: "
             f"{'kept' if keep else 'learned stays'}")
         if keep:
             best, generic = c, trial
-    return with_generic(macro, generic), {"generic_steps": generic, "tried": tried}
+    chosen = with_generic(macro, generic)
+    return chosen, {"generic_steps": generic_steps(chosen), "tried": tried}
 
 
 def evaluated_objects(meta: dict, mechanism: str) -> tuple[str, ...]:
@@ -176,10 +183,10 @@ def evaluate_checkpoint(directory: str | Path, mechanism: str, seeds: int = 2,
         runs = evaluate_macro(macro, "learned")
         n_failed, median = cost(runs, cfg.budget)
         log(f"{len(runs) - n_failed} of {len(runs)} solved, median {median} samples")
-        chosen, report = macro, {"tried": [{"generic_steps": [], "failed": n_failed,
-                                            "median": median}]}
-    report.update({"generic_steps": [k for k, s in enumerate(chosen.steps) if not s.samplers],
-                   "objects": list(objects), "seeds": seed_list, "budget": cfg.budget,
+        chosen, report = macro, {"generic_steps": generic_steps(macro),
+                                 "tried": [{"generic_steps": generic_steps(macro),
+                                            "failed": n_failed, "median": median}]}
+    report.update({"objects": list(objects), "seeds": seed_list, "budget": cfg.budget,
                    "particles": cfg.particles, "first_batch": cfg.first_batch,
                    "evaluation_s": round(time.perf_counter() - t0, 1),
                    "date": time.strftime("%Y-%m-%d")})
