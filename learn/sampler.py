@@ -15,12 +15,16 @@ cheap checks (:mod:`mjx_tamp.samplers.checks`):
   support, that face looks up (n2w . z > PLACE_NORMAL_Z), and :func:`checks.points_clear`
   (P's penetration test).
 - CONTACT -> :class:`SurfaceParams`: the drawn tool pose in the target frame, moved along the
-  drawn push direction (n2_world = -push, world) to where it first touches the target
-  (:func:`checks.first_touch`; unmoved if the line misses it); p2 the target point furthest
-  along n2 (the face pushed), p1 the same point in the tool frame and n1 = -n2w in the tool
-  frame, so T p1 = T_target p2 and T n1 = -n2w hold. Valid: C's tests (push perpendicular
-  to the support normal, no penetration, the target by its exact pieces) and some tool point
-  within CONTACT_GAP of the target.
+  drawn push direction to where it first touches the target (:func:`checks.touch_point`).
+  The push then follows C's definition: (p2, n2) is the target's surface point there and its
+  face's normal, or, where that normal is more than ALIGN_TOL from the drawn direction, the
+  point nearest across the push among those whose normal is nearest that direction (the tool
+  moved across to it); the push runs along -n2 (n2_world = -push, world), the tool moved along
+  it to where it touches again (:data:`checks.TOUCH_BAND`: the middle of a flat contact); p1
+  the same point in the tool frame and n1 = -n2w in the tool frame, so T p1 = T_target p2 and
+  T n1 = -n2w hold. Valid: both lines meet the target, some surface normal is within ALIGN_TOL,
+  C's tests (push perpendicular to the support normal, no penetration, the target by its exact
+  pieces) and some tool point within CONTACT_GAP of the target.
 :func:`training_pairs` turns the planner's recorded slot values into (context, params) rows.
 """
 
@@ -48,6 +52,9 @@ Array = jax.Array
 
 CONTACT_GAP = 0.01
 """A learned contact needs a tool point within this (m) of the target."""
+ALIGN_TOL = float(np.deg2rad(15.0))
+"""A learned push runs along the target's inward normal at a surface point whose normal is
+within this (rad) of the drawn direction: the plate's 16 sides are 22.5 degrees apart."""
 DEFAULT_SPEC = FeatureSpec()
 DEFAULT_GRASP = grasp.GraspConfig()
 
@@ -112,23 +119,43 @@ def _contact_checks(pose: Pose, push: Array, tool_points: Array, target: Surface
                     obstacles: bodies.Boxes, perp_tol: float, tol: float, obstacle_tol: float
                     ) -> Samples:
     lim = float(np.sin(perp_tol))
+    facing_min = float(np.cos(ALIGN_TOL))
 
     def one(pose, push, tp, ns, obs):
         n = pose.pos.shape[0]
         # Along its push line, where a drawn tool first touches is geometry, not learning: the
         # checks want it within millimetres (2 mm deep, 1 cm off), and 95% of the learned poke
         # contacts, 4-6 cm off at the median, failed only there.
-        t, _ = checks.first_touch(pose, tool_points, push, planes)
+        t, hit, touched, normal = checks.touch_point(pose, tool_points, push, planes)
         pose = Pose(pose.pos + t[:, None] * push, pose.quat)
+        # So is pushing along the inward normal where it touches (C's definition): 26 of 64
+        # learned pushes of the edge's plate ran 20-60 degrees off it, slid along the rim
+        # and moved the plate a third to two thirds of their length; none survived.
+        on_face = jnp.sum(normal * -push, -1) >= facing_min
+        along = (-push) @ target.normals.T  # (n, M)
+        facing = along >= facing_min
+        best = along >= jnp.max(along, -1, keepdims=True) - 1e-3  # the side nearest the push
+        gap = target.points[None] - touched[:, None]  # (n, M, 3)
+        lateral = gap - jnp.sum(gap * push[:, None], -1, keepdims=True) * push[:, None]
+        j = jnp.argmin(jnp.where(best, jnp.sum(lateral * lateral, -1), jnp.inf), -1)
+        p2 = jnp.where(on_face[:, None], touched, target.points[j])  # target frame
+        n2 = jnp.where(on_face[:, None], normal, target.normals[j])
+        hit2 = hit
+        for _ in range(2):  # the tool's leading point can change with the push's direction
+            t2, h2, at, _ = checks.touch_point(pose, tool_points, -n2, planes)
+            across = p2 - at + jnp.sum((at - p2) * n2, -1, keepdims=True) * n2
+            moved = Pose(pose.pos + t2[:, None] * -n2 + across, pose.quat)
+            t3, h3 = checks.first_touch(moved, tool_points, -n2, planes)
+            pose = Pose(moved.pos - t3[:, None] * n2, pose.quat)
+            hit2 &= h2 & h3
         tp_n = Pose(jnp.broadcast_to(tp.pos, (n, 3)), jnp.broadcast_to(tp.quat, (n, 4)))
         world = tp_n @ pose
-        n2 = -push  # target frame
         n2w = tp.rotate(n2)
-        p2 = target.points[jnp.argmax(n2 @ target.points.T, -1)]
         p1 = world.inverse().apply(tp.apply(p2))
         n1 = world.inverse().rotate(-n2w)
         depth = checks.hull_depth(world, tool_points, tp, planes)
-        ok = (jnp.abs(n2w @ ns) <= lim) & (depth <= tol) & (-depth <= CONTACT_GAP)
+        ok = hit & hit2 & (on_face | jnp.any(facing, -1))
+        ok &= (jnp.abs(n2w @ ns) <= lim) & (depth <= tol) & (-depth <= CONTACT_GAP)
         ok &= checks.points_clear(world, tool_points, obs, obstacle_tol)
         return placement.SurfaceParams(pose, world, p1, n1, p2, n2, n2w), ok
 

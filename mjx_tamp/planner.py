@@ -67,7 +67,9 @@ GRASP_CHECK_DRAWS = 32
 step to find some. It misses states with fewer: of 32 states of the lever's tipped board
 (~0.5% valid) 32 draws passed 53%, 128 draws 97% (0.3 s and 1.0 s for the 32 states); but with
 128 the learned poke_slope_blocker solve at seed 0 kept cubes barely out of the tunnel, whose
-grasps then failed, and spent its 8,000 samples (with 32: solved at try 103)."""
+grasps then failed, and spent its 8,000 samples (with 32: solved at try 103). Where the next
+step grasps the object with a learned sampler, as many of its draws count too: of 16 plates
+overhanging the edge by 4 cm, 32 generic draws passed 4, with the learned grasp's 15."""
 MAX_VARIANTS = 4
 """Sampler variants of one skeleton (:func:`sampler_variants`) its tries choose from."""
 SEGMENTATIONS = 256
@@ -641,7 +643,7 @@ class Planner:
                     key, sub = jax.random.split(key)
                     shown = int(good.sum())
                     good[good] = self._left_graspable(sub, must_grasp, op, init, end_q[good],
-                                                      end_v[good])
+                                                      end_v[good], steps[k + 1])
                     st.not_graspable += shown - int(good.sum())
                 if self._recorder is not None:
                     self._recorder(k, op, slot, states.qpos[parents], prop.values, good, ids)
@@ -684,16 +686,25 @@ class Planner:
         return None, rolled, None
 
     def _left_graspable(self, key, objects: tuple[str, ...], op: GroundOp, init: State, qpos,
-                        qvel) -> np.ndarray:
-        """Per end state of ``op``, whether each of ``objects`` has a generic grasp that passes
-        the cheap checks with the hand free: the arm at its initial pose, a tool that ``op``
-        holds taken out of the scene (it is put down before the grasp)."""
+                        qvel, nxt: tuple[GroundOp, dict[SlotKind, str]] | None = None
+                        ) -> np.ndarray:
+        """Per end state of ``op``, whether each of ``objects`` has a grasp that passes the
+        cheap checks with the hand free: the arm at its initial pose, a tool that ``op`` holds
+        taken out of the scene (it is put down before the grasp). The grasps are generic ones
+        and, for the object that the next step ``nxt`` (its op and sampler names) grasps, that
+        step's own sampler's too, GRASP_CHECK_DRAWS of each."""
         held = tuple(op.binding[v] for v in ("?tool",) if v in op.binding)
-        sampler = dataclasses.replace(self.samplers[GENERIC][SlotKind.GRASP],
+        generic = dataclasses.replace(self.samplers[GENERIC][SlotKind.GRASP],
                                       n=GRASP_CHECK_DRAWS)
         home = init.qpos[self.scene.arm_qpos_adr]
         ok = np.ones(len(qpos), bool)
         for i, obj in enumerate(objects):
+            sampler = generic
+            if nxt is not None and nxt[0].schema.kind is OpKind.GRASP and nxt[0].args[0] == obj:
+                name, own = self._samplers_for(nxt[1], SlotKind.GRASP)
+                if name != GENERIC:
+                    own = own.primary if isinstance(own, Mixture) else own
+                    sampler = Mixture(dataclasses.replace(own, n=GRASP_CHECK_DRAWS), generic)
             ok &= self.proposer.graspable_in(jax.random.fold_in(key, i), State(qpos, qvel), obj,
                                              sampler, home, held)
         return ok

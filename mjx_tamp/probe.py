@@ -183,7 +183,10 @@ def probe_steps(planner: Planner, init: State, steps: Sequence[GroundOp], seed: 
         must = left_graspable(op, steps[k + 1] if k + 1 < len(steps) else None)
         shown = np.flatnonzero(np.array(outcomes) == SURVIVED)
         if must and len(shown):
-            ok = planner._left_graspable(k_grasp, must, op, init, end_q[shown], end_v[shown])
+            nxt = (steps[k + 1], dict(sampler_names[k + 1]) if sampler_names else {}) \
+                if k + 1 < len(steps) else None
+            ok = planner._left_graspable(k_grasp, must, op, init, end_q[shown], end_v[shown],
+                                         nxt)
             for i in shown[~ok]:
                 outcomes[i] = f"left {' '.join(must)} ungraspable"
         values = [{kk: np.asarray(v[i]).round(4).tolist() for kk, v in prop.values.items()}

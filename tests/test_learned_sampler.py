@@ -5,6 +5,7 @@ grasps there, through the Sampler protocol and the planner's Proposer."""
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -262,6 +263,59 @@ def test_decoders_accept_what_the_generic_samplers_find(hook):
                                np.asarray(d.params.world.pos)[ok], atol=2e-4)
 
 
+def test_a_learned_push_runs_along_the_side_it_touches():
+    """Generic contacts on the edge's 16-sided plate, their pushes turned 20-40 degrees about
+    the vertical as a learned draw can be: decoded, each push runs along the inward normal of
+    the side nearest its direction (at most half a side's 22.5 degrees off it), and the tool
+    touches where that line passes the plate's middle within a side's width. As drawn, the
+    lines passed it 5 cm off at the median, and such pushes slid along the rim."""
+    from mjx_tamp.geometry import Pose
+    from mjx_tamp.samplers import checks, contact
+
+    edge = envs.make("edge", "plate", seed=0)
+    scene = edge.scene
+    qpos = np.repeat(np.asarray(edge.state.qpos)[None], 2, 0)
+    c = ContactSampler(n=256)(jax.random.PRNGKey(3), scene,
+                              {"target": "plate", "support": "table"},
+                              State(qpos, np.zeros((2, scene.nv))))
+    v = np.asarray(c.valid).reshape(-1)
+    pos = np.asarray(c.params.pose.pos).reshape(-1, 3)[v]
+    quat = np.asarray(c.params.pose.quat).reshape(-1, 4)[v]
+    push = -np.asarray(c.params.n2).reshape(-1, 3)[v]
+    m = len(pos)
+    rng = np.random.default_rng(0)
+    angle = rng.choice([-1, 1], m) * rng.uniform(np.deg2rad(20), np.deg2rad(40), m)
+    drawn = Rotation.from_euler("z", angle[:, None]).apply(push)
+    vec = features.encode_contact(pos, quat, drawn, np.full(m, 0.2))[None]
+    d = decode_contacts(scene, "gripper", "plate", "table", qpos[:1], vec)
+    ok = np.asarray(d.valid)[0]
+    assert m > 100 and ok.mean() > 0.5, (m, ok.mean())
+    n2 = np.asarray(d.params.n2)[0]
+    sides = np.asarray(bodies.body_cloud(scene, "plate").normals)
+    sides = np.unique(sides[np.abs(sides[:, 2]) < 1e-3].round(4), axis=0)
+    assert len(sides) == 16
+    assert np.all(np.min(np.linalg.norm(n2[ok, None] - sides[None], axis=-1), -1) < 1e-3)
+    turned = np.degrees(np.arccos(np.clip(np.sum(drawn * -n2, -1), -1, 1)))
+    assert np.all(turned[ok] <= 22.5 / 2 + 0.1), turned[ok].max()
+    ns = jnp.asarray(contact.support_normals(scene, "plate", "table", qpos[:1]), jnp.float32)
+    _, points, _ = contact.tool_geometry(scene, "gripper", ns)
+    planes = bodies.hull_planes(scene.shape("plate"))
+
+    def offset(pose_pos, pose_quat, direction):
+        pose = Pose(jnp.asarray(pose_pos, jnp.float32), jnp.asarray(pose_quat, jnp.float32))
+        _, hit, at, _ = map(np.asarray, checks.touch_point(
+            pose, points, jnp.asarray(direction, jnp.float32), planes))
+        xy, dxy = at[:, :2], direction[:, :2] / np.linalg.norm(direction[:, :2], axis=-1,
+                                                                keepdims=True)
+        return hit, np.linalg.norm(xy - np.sum(xy * dxy, -1, keepdims=True) * dxy, axis=-1)
+
+    hit, before = offset(pos, quat, drawn)
+    assert hit.all() and np.median(before) > 0.04
+    _, after = offset(np.asarray(d.params.pose.pos)[0], np.asarray(d.params.pose.quat)[0], -n2)
+    side = 2 * 0.1 * np.sin(np.pi / 16)  # 3.9 cm
+    assert np.all(after[ok] < side), after[ok].max()
+
+
 def test_a_placement_centred_on_a_small_support_rests_on_it():
     """Drawn flat over center_of_mass's 4 cm block, each object is lowered onto the block's
     top. The decoder once took the held object's lowest point overall, a corner of the sheet
@@ -360,3 +414,31 @@ def test_mismatched_models_are_refused(fitted):
         LearnedSampler(SamplerKind.GRASP, model, roles=("a", "b"))
     with pytest.raises(UnknownNameError):
         LearnedSampler(SamplerKind.PUSH, model)
+
+
+def test_a_push_is_checked_for_a_grasp_by_the_next_steps_own_sampler():
+    """The planner keeps a push's end state only if the object it must leave graspable has a
+    grasp passing the cheap checks. When the next step grasps it with a learned sampler, that
+    sampler's draws count too: 16 plates overhanging the edge by 4 cm then pass 15 or more,
+    where 32 generic draws each, valid a few times in a hundred there, passed 4."""
+    from envs.edge import EDGE_Y
+    from learn.library import mechanism_macros
+    from mjx_tamp.planner import Planner, PlannerConfig
+    from mjx_tamp.probe import parse_skeleton
+
+    problem = envs.make("edge", "plate", 0)
+    scene = problem.scene
+    macros, samplers = mechanism_macros("edge", True)
+    planner = Planner(scene, PlannerConfig(particles=8), samplers)
+    (push, _), nxt = parse_skeleton("edge(plate, table)", scene, macros)
+    assert nxt[1][SlotKind.GRASP].startswith("learned")
+    init = State(np.asarray(problem.state.qpos), np.asarray(problem.state.qvel))
+    adr = scene.object_qpos_adr[scene.object_index("plate")]
+    qpos = np.repeat(init.qpos[None], 16, 0)
+    qpos[:, adr] += np.linspace(-0.05, 0.05, 16)
+    qpos[:, adr + 1] = EDGE_Y - 0.1 + 0.04  # the plate's radius is 10 cm
+    qvel = np.zeros((16, scene.nv))
+    key = jax.random.PRNGKey(0)
+    generic = planner._left_graspable(key, ("plate",), push, init, qpos, qvel)
+    own = planner._left_graspable(key, ("plate",), push, init, qpos, qvel, nxt)
+    assert own.sum() >= 15 and own.sum() > generic.sum(), (own.sum(), generic.sum())

@@ -616,3 +616,45 @@ def test_first_touch_agrees_with_mujoco_rays():
             after = float(checks.hull_depth(moved, points, origin, planes)[0])
             assert abs(after) < 1e-5, (i, after)
     assert hit[: n // 2].sum() > 10 and (~hit).sum() > 3 and (t[hit] < 0).sum() > 3
+
+
+def test_touch_point_is_where_the_line_enters_a_face():
+    """Where a swept point set first touches a box (and a turned one): on the plane of the face
+    it enters (give or take TOUCH_BAND), that face's normal against the line, at first_touch's t;
+    a flat face meeting a flat side touches at the middle of the face, not at one of its
+    corners."""
+    from mjx_tamp.samplers import checks
+
+    parts = (box((0.03, 0.02, 0.025)), box((0.02, 0.02, 0.02), pos=(0.0, 0.08, 0.0), yaw=0.6))
+    planes = bodies.hull_planes(Shape("pair", parts, mass=0.1))
+    rng = np.random.default_rng(1)
+    n = 64
+    points = jnp.asarray(rng.uniform(-0.01, 0.01, (12, 3)), jnp.float32)
+    pos = rng.uniform((-0.3, -0.03, -0.02), (-0.2, 0.11, 0.02), (n, 3))
+    quat = Rotation.random(n, random_state=3).as_quat(scalar_first=True)
+    d = rng.normal(size=(n, 3)) * (0.2, 0.2, 0.1) + (1.0, 0.0, 0.0)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    pose = Pose(jnp.asarray(pos, jnp.float32), jnp.asarray(quat, jnp.float32))
+    dj = jnp.asarray(d, jnp.float32)
+    t, hit, at, normal = map(np.asarray, checks.touch_point(pose, points, dj, planes))
+    t1, hit1 = map(np.asarray, checks.first_touch(pose, points, dj, planes))
+    np.testing.assert_array_equal(hit, hit1)
+    np.testing.assert_allclose(t, t1, atol=1e-7)
+    eq = np.asarray(planes).reshape(-1, 4)
+    assert hit.sum() > 20
+    for i in np.flatnonzero(hit):
+        assert normal[i] @ d[i] < 0, i
+        same = np.flatnonzero(np.linalg.norm(eq[:, :3] - normal[i], axis=1) < 1e-6)
+        # the mean of the points that touch within TOUCH_BAND of the first
+        assert np.min(np.abs(eq[same, :3] @ at[i] + eq[same, 3])) <= checks.TOUCH_BAND, i
+    # a 2 x 2 cm square face pushed flat against the box's -x side from behind
+    grid = np.stack(np.meshgrid([0.0], np.linspace(-0.01, 0.01, 5), np.linspace(-0.01, 0.01, 5),
+                                indexing="ij"), -1).reshape(-1, 3)
+    flat = Pose(jnp.asarray([[-0.2, 0.004, -0.003]], jnp.float32),
+                jnp.asarray([[1.0, 0.0, 0.0, 0.0]], jnp.float32))
+    t, hit, at, normal = map(np.asarray, checks.touch_point(
+        flat, jnp.asarray(grid, jnp.float32), jnp.asarray([[1.0, 0.0, 0.0]], jnp.float32),
+        planes))
+    assert hit[0]
+    np.testing.assert_allclose(at[0], (-0.03, 0.004, -0.003), atol=1e-5)
+    np.testing.assert_allclose(normal[0], (-1.0, 0.0, 0.0), atol=1e-6)

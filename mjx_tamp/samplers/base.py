@@ -115,6 +115,11 @@ class Mixture:
     def roles(self) -> tuple[str, ...]:
         return self.primary.roles
 
+    @property
+    def n(self) -> int:
+        """Candidates per state, both parts' (8 for a part that does not say)."""
+        return getattr(self.primary, "n", 8) + getattr(self.fallback, "n", 8)
+
     def __call__(self, key: jax.Array, scene: Scene, roles: Mapping[str, str],
                  states: State) -> Samples:
         k1, k2 = jax.random.split(key)

@@ -12,7 +12,8 @@ for callers holding (B, N) candidates. Every function here is pure and jittable.
   obstacle box (P and C);
 - :func:`hull_depth`: how deep posed points go into a body's convex pieces, exactly (C's target);
 - :func:`first_touch`: how far a body moved along a line goes before it first touches another
-  body's convex pieces (to bring a learned contact onto the target's face);
+  body's convex pieces (to bring a learned contact onto the target's face), and
+  :func:`touch_point` where it touches;
 - :func:`support_top`: where a vertical line leaves a support's convex pieces upwards (to rest a
   placed object on it).
 """
@@ -104,18 +105,42 @@ def first_touch(pose: Pose, points: Array, direction: Array, planes: Array) -> t
     ``planes`` (P, F, 4) first touches one when moved by t from its pose: negative when it
     touched before getting there (it penetrates a piece, or lies past one). ``hit`` is False,
     and t 0, where no point's line crosses any piece."""
+    t, hit, _, _ = touch_point(pose, points, direction, planes)
+    return t, hit
+
+
+TOUCH_BAND = 1e-3
+"""Points within this (m) of the first to touch touch together (a flat face meets a flat side)."""
+
+
+def touch_point(pose: Pose, points: Array, direction: Array, planes: Array
+                ) -> tuple[Array, Array, Array, Array]:
+    """:func:`first_touch`'s (t, hit), where the body touches (N, 3) and the outward normal
+    of the face it first touches (N, 3), in the pieces' frame: the mean of the points that
+    touch within TOUCH_BAND of the first, moved by t (both meaningless where ``hit`` is
+    False)."""
     local = posed_points(pose, points)  # (N, S, 3)
     g = jnp.einsum("pfj,nsj->nspf", planes[..., :3], local) + planes[..., 3]
     h = jnp.einsum("pfj,nj->npf", planes[..., :3], direction)[:, None]  # (N, 1, P, F)
     safe = jnp.where(jnp.abs(h) > 1e-9, h, 1.0)
     cross = -g / safe  # where the line meets each face plane
-    t_in = jnp.max(jnp.where(h < -1e-9, cross, -jnp.inf), -1)  # (N, S, P): enters the piece
+    entering = jnp.where(h < -1e-9, cross, -jnp.inf)
+    t_in = jnp.max(entering, -1)  # (N, S, P): enters the piece
+    face = jnp.argmax(entering, -1)
     t_out = jnp.min(jnp.where(h > 1e-9, cross, jnp.inf), -1)
     along = jnp.all(jnp.where(jnp.abs(h) <= 1e-9, g <= 0, True), -1)  # inside parallel faces
     meets = along & (t_in <= t_out) & jnp.isfinite(t_in)
-    t = jnp.min(jnp.where(meets, t_in, jnp.inf), axis=(-1, -2))
+    n, s, p = t_in.shape
+    per = jnp.where(meets, t_in, jnp.inf).reshape(n, s * p)
+    first = jnp.argmin(per, -1)
+    t = jnp.take_along_axis(per, first[:, None], -1)[:, 0]
     hit = jnp.isfinite(t)
-    return jnp.where(hit, t, 0.0), hit
+    t = jnp.where(hit, t, 0.0)
+    band = (jnp.min(per.reshape(n, s, p), -1) <= t[:, None] + TOUCH_BAND)[..., None]  # (N, S, 1)
+    at = (jnp.sum(jnp.where(band, local, 0.0), 1) / jnp.maximum(jnp.sum(band, 1), 1)
+          + t[:, None] * direction)
+    f = jnp.take_along_axis(face.reshape(n, s * p), first[:, None], -1)[:, 0]
+    return t, hit, at, planes[first % p, f, :3]
 
 
 def support_top(planes: Array, xy: Array) -> tuple[Array, Array, Array]:
