@@ -112,15 +112,23 @@ def read_meta(directory: str | Path) -> dict:
     return meta
 
 
+def _weights_of(directory: Path, meta: dict, mismatch: str) -> bytes:
+    """The weights file's bytes, refused (``mismatch`` says why) unless their SHA-256 is the
+    one ``meta`` records."""
+    wpath = directory / WEIGHTS
+    if not wpath.is_file():
+        raise CheckpointError(f"{directory}: {WEIGHTS} is missing")
+    blob = wpath.read_bytes()
+    if hashlib.sha256(blob).hexdigest() != meta.get("weights_sha256"):
+        raise CheckpointError(f"{directory}: {mismatch}")
+    return blob
+
+
 def write_meta(directory: str | Path, meta: dict) -> Path:
     """Rewrites a checkpoint's meta.json (a new macro or evaluation report beside the same
     weights); refuses a meta whose weights hash is not that of the weights file there."""
     directory = Path(directory)
-    wpath = directory / WEIGHTS
-    if not wpath.is_file():
-        raise CheckpointError(f"{directory}: {WEIGHTS} is missing")
-    if hashlib.sha256(wpath.read_bytes()).hexdigest() != meta.get("weights_sha256"):
-        raise CheckpointError(f"{directory}: this meta.json belongs to other weights")
+    _weights_of(directory, meta, "this meta.json belongs to other weights")
     (directory / META).write_text(json.dumps(meta, indent=2, default=_json_default))
     return directory
 
@@ -146,12 +154,8 @@ def load_with_scorers(directory: str | Path, mechanism: str | None = None,
     if feature_spec is not None and meta.get("feature_spec") != feature_spec:
         raise CheckpointError(f"{directory} was trained with feature spec "
                               f"{meta.get('feature_spec')!r}; expected {feature_spec!r}")
-    wpath = directory / WEIGHTS
-    if not wpath.is_file():
-        raise CheckpointError(f"{directory}: {WEIGHTS} is missing")
-    blob = wpath.read_bytes()
-    if hashlib.sha256(blob).hexdigest() != meta.get("weights_sha256"):
-        raise CheckpointError(f"{wpath} is corrupted: its SHA-256 does not match meta.json")
+    blob = _weights_of(directory, meta,
+                       f"{WEIGHTS} is corrupted: its SHA-256 does not match meta.json")
     models = {}
     try:
         raw = serialization.msgpack_restore(blob)
