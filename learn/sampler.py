@@ -140,14 +140,14 @@ def _contact_checks(pose: Pose, push: Array, tool_points: Array, target: Surface
         j = jnp.argmin(jnp.where(best, jnp.sum(lateral * lateral, -1), jnp.inf), -1)
         p2 = jnp.where(on_face[:, None], touched, target.points[j])  # target frame
         n2 = jnp.where(on_face[:, None], normal, target.normals[j])
-        hit2 = hit
+        t2, hit2, at, _ = checks.touch_point(pose, tool_points, -n2, planes)
+        pose = Pose(pose.pos - t2[:, None] * n2, pose.quat)
         for _ in range(2):  # the tool's leading point can change with the push's direction
-            t2, h2, at, _ = checks.touch_point(pose, tool_points, -n2, planes)
             across = p2 - at + jnp.sum((at - p2) * n2, -1, keepdims=True) * n2
-            moved = Pose(pose.pos + t2[:, None] * -n2 + across, pose.quat)
-            t3, h3 = checks.first_touch(moved, tool_points, -n2, planes)
+            moved = Pose(pose.pos + across, pose.quat)
+            t3, h3, at, _ = checks.touch_point(moved, tool_points, -n2, planes)
             pose = Pose(moved.pos - t3[:, None] * n2, pose.quat)
-            hit2 &= h2 & h3
+            hit2 &= h3
         tp_n = Pose(jnp.broadcast_to(tp.pos, (n, 3)), jnp.broadcast_to(tp.quat, (n, 4)))
         world = tp_n @ pose
         n2w = tp.rotate(n2)
