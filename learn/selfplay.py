@@ -7,6 +7,10 @@ every rolled-out batch. A sample is a *success* when its own operator showed its
 *winner* when it lies on a path of samples that reached the goal. One ``.npz`` file per instance
 makes the dataset resumable: instances already on disk are skipped, but only in a directory
 whose manifest (``selfplay.json``: macro, feature spec, planner settings) matches the run's.
+
+A *refinement round* runs the same on further seeds with the samplers learned from the first
+round: where a generic step rarely succeeds (the hook's pull keeps about 1 sample in 150), the
+first round leaves a model a few dozen winners to fit, and the learned samplers find many more.
 """
 
 from __future__ import annotations
@@ -63,18 +67,22 @@ MANIFEST = "selfplay.json"
 """What a dataset directory was collected with; instances are only reused under the same one."""
 
 
-def manifest(mechanism: str, macro: Macro, config: SelfPlayConfig, spec: FeatureSpec) -> dict:
-    """Everything an instance file depends on besides its object and seed."""
+def manifest(mechanism: str, macro: Macro, config: SelfPlayConfig, spec: FeatureSpec,
+             samplers_from: str | None = None) -> dict:
+    """Everything an instance file depends on besides its object and seed (``samplers_from``:
+    what identifies the learned samplers a refinement round draws from)."""
     import mjx_tamp
 
     planner = dataclasses.asdict(dataclasses.replace(config.planner, seed=0))
     if planner.get("first_batch") is None:  # unset it searches as before it existed
         planner.pop("first_batch")
-    return json.loads(json.dumps({
-        "mechanism": mechanism, "mjx_tamp": mjx_tamp.__version__,
-        "macro": [f"{s.schema}({', '.join(s.args)})" for s in macro.steps],
-        "feature_spec": spec.to_dict(), "planner": planner,
-        "max_attempts": config.max_attempts, "solutions": config.solutions}))
+    want = {"mechanism": mechanism, "mjx_tamp": mjx_tamp.__version__,
+            "macro": [f"{s.schema}({', '.join(s.args)})" for s in macro.steps],
+            "feature_spec": spec.to_dict(), "planner": planner,
+            "max_attempts": config.max_attempts, "solutions": config.solutions}
+    if samplers_from is not None:  # absent otherwise: generic datasets keep their manifest
+        want["samplers_from"] = samplers_from
+    return json.loads(json.dumps(want))
 
 
 def _claim(out: Path, want: dict) -> None:
@@ -107,13 +115,21 @@ def instances(mechanism: str, config: SelfPlayConfig) -> list[tuple[str, int]]:
 
 def collect(mechanism: str, macro: Macro, demo_roles: dict[str, str], out: str | Path,
             config: SelfPlayConfig = SelfPlayConfig(), spec: FeatureSpec = FeatureSpec(),
-            progress=None) -> list[Path]:
-    """Runs self-play on every (object, seed) of ``config``; returns the instance files."""
+            progress=None, samplers: dict | None = None, samplers_from: str | None = None
+            ) -> list[Path]:
+    """Runs self-play on every (object, seed) of ``config``; returns the instance files.
+    With ``samplers`` (the planner's learned ones, named by ``macro``'s steps) it is a
+    refinement round: the macro's steps draw from them, and ``samplers_from`` (required then)
+    names them in the manifest, so that data drawn by other samplers is never reused."""
     from tqdm.auto import tqdm
 
+    if samplers is not None and not samplers_from:
+        raise ConfigError("self-play with learned samplers needs samplers_from, what names "
+                          "them in the dataset's manifest")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    _claim(out, manifest(mechanism, macro, config, spec))
+    _claim(out, manifest(mechanism, macro, config, spec,
+                         samplers_from if samplers is not None else None))
     files = []
     for obj, seed in tqdm(instances(mechanism, config), desc=f"self-play {mechanism}",
                           unit="instance"):
@@ -135,7 +151,7 @@ def collect(mechanism: str, macro: Macro, demo_roles: dict[str, str], out: str |
             r["id"].append(np.asarray(ids))
 
         cfg = dataclasses.replace(config.planner, seed=seed)
-        planner = Planner(problem.scene, cfg, recorder=record)
+        planner = Planner(problem.scene, cfg, samplers, recorder=record)
         op = bind_macro(macro, demo_roles, problem.roles)
         rolled, idle, solved = 0, 0, 0
         winners: set[int] = set()

@@ -51,6 +51,9 @@ class LearnConfig:
     scorers: bool = True  # fit a success classifier per slot, on its successes and failures
     eval_seeds: int = 0  # validation seeds per object solved after training (learn.evaluate)
     select_steps: bool = False  # and keep a step learned only where that spends fewer samples
+    refine: selfplay.SelfPlayConfig | None = None
+    """A refinement round: self-play on these seeds with the samplers fit on the first round's
+    data, then every step refit on both rounds' (None: one round, generic samplers only)."""
 
 
 def demo_problem(rec: Recording):
@@ -121,14 +124,10 @@ def _step_scorer(d: dict, use: np.ndarray, slot: str, version: int, train: Train
     return fs
 
 
-def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = LearnConfig(),
-                    log=print, data_dir: str | Path | None = None) -> Path:
-    """Runs the whole pipeline; returns the checkpoint directory ``workdir``. The self-play
-    dataset goes to ``data_dir`` (default ``out/selfplay/<mechanism>``; it is resumable)."""
-    t0 = time.perf_counter()
-    workdir = Path(workdir)
-    macro, demo, data, t_ind, t_sp = _self_play(mechanism, config, log, data_dir)
-    spec = FeatureSpec()
+def _fit_steps(mechanism: str, macro: Macro, data: dict, config: LearnConfig, spec: FeatureSpec,
+               log) -> tuple[Macro, dict, dict, dict]:
+    """One mixture network (and gated scorer) per step of ``macro`` with at least 10 rows to
+    fit on in ``data``; returns (the macro naming them, models, scorers, metrics)."""
     models, scorers, metrics, steps = {}, {}, {}, []
     for k, st in enumerate(macro.steps):
         d = data.get(k)
@@ -150,22 +149,74 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
                                 "n_winners": int(win.sum()), "trained_on": label,
                                 **{m: fitted.metrics[m] for m in ("epochs", "best_val_nll",
                                                                    "n_train", "n_val")}}
+                if "round" in d:
+                    metrics[key]["n_winners_refine"] = int((win & (d["round"] == 1)).sum())
                 fs = (_step_scorer(d, use, slot, spec.version, config.train, metrics[key],
                                    log, "  ") if config.scorers else None)
                 if fs is not None:
                     scorers[key] = fs
                 samplers = ((SlotKind(slot), learned_name(mechanism, k)),)
         steps.append(Step(st.schema, st.args, samplers))
-    learned = Macro(macro.name, macro.params, tuple(steps))
+    return Macro(macro.name, macro.params, tuple(steps)), models, scorers, metrics
+
+
+def merge_rounds(first: dict, refine: dict) -> dict:
+    """The rows of both self-play rounds per step, the refinement's instances numbered after
+    the first round's, each row's ``round`` (0 or 1) kept."""
+    offset = 1 + max((int(d["inst"].max()) for d in first.values() if len(d["inst"])),
+                     default=-1)
+    out = {}
+    for k in sorted(first.keys() | refine.keys()):
+        parts = [(r, d) for r, d in ((0, first.get(k)), (1, refine.get(k))) if d is not None]
+        slots = {d["slot"] for _, d in parts}
+        if len(slots) != 1:
+            raise ConfigError(f"self-play rounds disagree on step {k}'s slot: {sorted(slots)}")
+        out[k] = {"slot": slots.pop(),
+                  **{key: np.concatenate([d[key] for _, d in parts])
+                     for key in ("ctx", "par", "ok", "win")},
+                  "inst": np.concatenate([d["inst"] + (offset if r else 0) for r, d in parts]),
+                  "round": np.concatenate([np.full(len(d["ok"]), r) for r, d in parts])}
+    return out
+
+
+def _selfplay_meta(sp: selfplay.SelfPlayConfig) -> dict:
+    return {"seeds": list(sp.seeds), "objects": list(sp.objects),
+            "procedural_seeds": list(sp.procedural_seeds)}
+
+
+def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = LearnConfig(),
+                    log=print, data_dir: str | Path | None = None) -> Path:
+    """Runs the whole pipeline; returns the checkpoint directory ``workdir``. The self-play
+    dataset goes to ``data_dir`` (default ``out/selfplay/<mechanism>``; it is resumable), a
+    refinement round's (``config.refine``) to its ``refine`` subdirectory."""
+    t0 = time.perf_counter()
+    workdir = Path(workdir)
+    data_dir = Path(data_dir) if data_dir is not None else Path("out/selfplay") / mechanism
+    macro, demo, data, t_ind, t_sp = _self_play(mechanism, config, log, data_dir)
+    spec = FeatureSpec()
+    learned, models, scorers, metrics = _fit_steps(mechanism, macro, data, config, spec, log)
     timing = {"induction_s": round(t_ind, 2), "selfplay_s": round(t_sp, 2),
               "training_s": round(time.perf_counter() - t0 - t_ind - t_sp, 2)}
-    checkpoint.save(workdir, models, mechanism, spec.to_dict(),
-                    {"macro": macro_to_json(learned), "metrics": metrics, "timing": timing,
-                     "demo_roles": demo.roles,
-                     "selfplay": {"seeds": list(config.selfplay.seeds),
-                                  "objects": list(config.selfplay.objects),
-                                  "procedural_seeds": list(config.selfplay.procedural_seeds)}},
-                    scorers)
+    extra = {"macro": macro_to_json(learned), "metrics": metrics, "timing": timing,
+             "demo_roles": demo.roles, "selfplay": _selfplay_meta(config.selfplay)}
+    checkpoint.save(workdir, models, mechanism, spec.to_dict(), extra, scorers)
+    if config.refine is not None:
+        t1 = time.perf_counter()
+        first = checkpoint.read_meta(workdir)["weights_sha256"]
+        lmacro, samplers = load_mechanism(workdir, mechanism, config.refine.planner.candidates)
+        log(f"refinement round: self-play with the samplers just learned ({first[:12]})")
+        files = selfplay.collect(mechanism, lmacro, demo.roles, data_dir / "refine",
+                                 config.refine, spec, progress=log, samplers=samplers,
+                                 samplers_from=first)
+        t_ref = time.perf_counter() - t1
+        merged = merge_rounds(data, selfplay.load(files))
+        learned, models, scorers, metrics = _fit_steps(mechanism, macro, merged, config, spec,
+                                                       log)
+        timing["refine_selfplay_s"] = round(t_ref, 2)
+        timing["refine_training_s"] = round(time.perf_counter() - t1 - t_ref, 2)
+        extra.update(macro=macro_to_json(learned), metrics=metrics,
+                     refine={**_selfplay_meta(config.refine), "samplers_from": first})
+        checkpoint.save(workdir, models, mechanism, spec.to_dict(), extra, scorers)
     log(f"wrote {workdir} ({timing})")
     if config.eval_seeds:
         evaluate.evaluate_checkpoint(workdir, mechanism, config.eval_seeds, config.select_steps,
@@ -273,6 +324,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--attempts", type=int, default=selfplay.SelfPlayConfig().max_attempts,
                    help="skeleton attempts per self-play instance (more where a step rarely "
                         "succeeds, such as the hook's pull)")
+    p.add_argument("--refine-seeds", type=int, default=0,
+                   help="seeds per object of a refinement round: self-play on further seeds "
+                        "with the samplers just learned, then every step refit on both "
+                        "rounds (0: none)")
+    p.add_argument("--refine-solutions", type=int, default=8,
+                   help="solutions per instance the refinement round collects")
     args = p.parse_args(argv)
     try:  # bad settings (no seeds, no attempts, ...) are refused with a message, not a traceback
         sp = selfplay.SelfPlayConfig(
@@ -281,12 +338,24 @@ def main(argv: list[str] | None = None) -> int:
             max_attempts=args.attempts,
             planner=dataclasses.replace(selfplay.SelfPlayConfig().planner,
                                         particles=args.particles))
+        refine = None
+        if args.refine_seeds < 0 or args.refine_solutions < 1:
+            raise ConfigError(f"--refine-seeds must be >= 0 and --refine-solutions >= 1, got "
+                              f"{args.refine_seeds} and {args.refine_solutions}")
+        if args.refine_seeds and args.scorers_for is not None:
+            raise ConfigError("--refine-seeds trains the networks again; --scorers-for keeps "
+                              "them: use one or the other")
+        if args.refine_seeds:  # after every seed of the first round, procedural ones too
+            start = 100 + max(args.seeds, args.procedural_seeds or 0)
+            refine = dataclasses.replace(sp, seeds=tuple(range(start, start + args.refine_seeds)),
+                                         procedural_seeds=(), solutions=args.refine_solutions)
         if args.eval_seeds < 0 or (args.select_steps and not args.eval_seeds):
             raise ConfigError(f"--eval-seeds must be >= 1 with --select-steps and >= 0 "
                               f"otherwise, got {args.eval_seeds}")
         cfg = LearnConfig(selfplay=sp, train=dataclasses.replace(LearnConfig().train,
                                                                  epochs=args.epochs),
-                          eval_seeds=args.eval_seeds, select_steps=args.select_steps)
+                          eval_seeds=args.eval_seeds, select_steps=args.select_steps,
+                          refine=refine)
         out = args.out or default_checkpoint(args.mechanism)
         if args.scorers_for is not None:
             add_scorers(args.mechanism, args.scorers_for, out, cfg, data_dir=args.data)

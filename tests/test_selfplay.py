@@ -1,5 +1,5 @@
 """Self-play: instance files with each rolled-out sample's outcome, more than one solution per
-instance, and resumable collection."""
+instance, resumable collection, and a refinement round with the learned samplers."""
 
 from __future__ import annotations
 
@@ -12,7 +12,18 @@ import pytest
 
 from learn import checkpoint, selfplay
 from learn.induction import induce
-from learn.train import DEMOS, LearnConfig, add_scorers, default_checkpoint, demo_problem, main
+from learn.train import (
+    DEMOS,
+    LearnConfig,
+    add_scorers,
+    default_checkpoint,
+    demo_problem,
+    load_mechanism,
+    main,
+    merge_rounds,
+    train_mechanism,
+)
+from learn.training import TrainConfig
 from mjx_tamp.errors import CheckpointError, ConfigError
 from mjx_tamp.sim.recording import Recording
 
@@ -77,9 +88,14 @@ def test_self_play_settings_that_collect_nothing_are_refused(field, value, match
         dataclasses.replace(selfplay.SelfPlayConfig(), **{field: value})
 
 
-def test_the_training_script_refuses_bad_settings_with_a_message(capsys):
-    assert main(["--mechanism", "hook", "--attempts", "0"]) == 2
-    assert "at least one attempt" in capsys.readouterr().err
+@pytest.mark.parametrize("argv, match", [
+    (["--attempts", "0"], "at least one attempt"),
+    (["--refine-seeds", "-1"], "--refine-seeds must be >= 0"),
+    (["--refine-seeds", "2", "--refine-solutions", "0"], "--refine-solutions >= 1"),
+    (["--refine-seeds", "2", "--scorers-for", "x"], "use one or the other")])
+def test_the_training_script_refuses_bad_settings_with_a_message(capsys, argv, match):
+    assert main(["--mechanism", "hook", *argv]) == 2
+    assert match in capsys.readouterr().err
 
 
 def test_procedural_objects_take_their_own_seeds_and_only_when_named():
@@ -92,3 +108,56 @@ def test_procedural_objects_take_their_own_seeds_and_only_when_named():
         ("plate", 100), ("plate", 101), *[("random_flat", s) for s in range(100, 104)]]
     same = dataclasses.replace(cfg, procedural_seeds=())
     assert selfplay.instances("edge", same)[-1] == ("random_flat", 101)
+
+
+def test_rounds_merge_with_the_refinement_numbered_after_the_first():
+    def rows(n, inst, slot="grasp"):
+        return {"slot": slot, "ctx": np.zeros((n, 2)), "par": np.zeros((n, 3)),
+                "ok": np.ones(n, bool), "win": np.arange(n) % 2 == 0, "inst": np.asarray(inst)}
+
+    merged = merge_rounds({0: rows(3, [0, 1, 1])}, {0: rows(2, [0, 1]), 1: rows(1, [0])})
+    np.testing.assert_array_equal(merged[0]["inst"], [0, 1, 1, 2, 3])
+    np.testing.assert_array_equal(merged[0]["round"], [0, 0, 0, 1, 1])
+    np.testing.assert_array_equal(merged[0]["win"], [True, False, True, True, False])
+    assert merged[0]["ctx"].shape == (5, 2) and merged[1]["inst"].tolist() == [2]
+    with pytest.raises(ConfigError, match="disagree on step 0"):
+        merge_rounds({0: rows(1, [0])}, {0: rows(1, [0], slot="placement")})
+
+
+@pytest.mark.slow
+def test_a_refinement_round_draws_from_the_learned_samplers_and_refits_on_both(tmp_path):
+    """Round 1 (generic) fits the samplers, round 2 draws from them: its placements succeed
+    more often than round 1's, every step is refit on both rounds, and the round-2 data is
+    tied to the weights that drew it."""
+    base = selfplay.SelfPlayConfig()
+    small = dataclasses.replace(base.planner, particles=8, budget=400)
+    first = dataclasses.replace(base, seeds=(100, 101), objects=("plate",), solutions=3,
+                                planner=small)
+    refine = dataclasses.replace(first, seeds=(102,))
+    cfg = LearnConfig(selfplay=first, refine=refine, scorers=False,
+                      train=TrainConfig(epochs=30, patience=10))
+    ck = train_mechanism(MECHANISM, tmp_path / "ck", cfg, data_dir=tmp_path / "sp",
+                         log=lambda *_: None)
+    _, _, meta = checkpoint.load_with_scorers(ck, MECHANISM)
+    spec = json.loads((tmp_path / "sp" / "refine" / selfplay.MANIFEST).read_text())
+    assert meta["refine"]["seeds"] == [102]
+    assert spec["samplers_from"] == meta["refine"]["samplers_from"] != meta["weights_sha256"]
+    assert {"refine_selfplay_s", "refine_training_s"} <= set(meta["timing"])
+    first_rows = selfplay.load(sorted((tmp_path / "sp").glob("*.npz")))
+    second = selfplay.load(sorted((tmp_path / "sp" / "refine").glob("*.npz")))
+    for key, m in meta["metrics"].items():
+        k = int(key.split(":")[0])
+        assert m["n_samples"] == len(first_rows[k]["ok"]) + len(second[k]["ok"])
+        assert m["n_winners_refine"] == int(second[k]["win"].sum())
+    place = [k for k, d in second.items() if d["slot"] == "placement"][0]
+    assert second[place]["ok"].mean() > first_rows[place]["ok"].mean(), (
+        second[place]["ok"].mean(), first_rows[place]["ok"].mean())
+    # round-2 data drawn by other samplers is never reused
+    macro, samplers = load_mechanism(ck, MECHANISM)
+    rec = Recording.load(DEMOS / f"{MECHANISM}.npz")
+    with pytest.raises(ConfigError, match="samplers_from differ"):
+        selfplay.collect(MECHANISM, macro, demo_problem(rec).roles, tmp_path / "sp" / "refine",
+                         refine, samplers=samplers, samplers_from="0" * 64)
+    with pytest.raises(ConfigError, match="needs samplers_from"):
+        selfplay.collect(MECHANISM, macro, demo_problem(rec).roles, tmp_path / "other", refine,
+                         samplers=samplers)
