@@ -3,8 +3,10 @@
 ``python -m learn.train --mechanism hook`` (or ``mjx-tamp learn hook``) reads the shipped
 demonstration ``envs/demos/<mechanism>.npz``, induces the macro, runs self-play on training
 instances, fits one mixture density network per continuous slot of the macro's steps on the
-samples that reached the goal (or, while those are few, on those whose step succeeded), and
-writes a versioned checkpoint directory: weights, the macro (with its steps naming the learned
+samples that reached the goal (or, while those are few, on those whose step succeeded), with
+``--refine-seeds`` runs a second self-play round that draws from those samplers and refits on
+both rounds (where generic self-play rarely succeeds at a step, it leaves few winners to fit),
+and writes a versioned checkpoint directory: weights, the macro (with its steps naming the learned
 samplers), the feature specification, library versions and training metrics. It then solves
 validation seeds with the checkpoint (``--eval-seeds``; :mod:`learn.evaluate`) and records the
 report, and with ``--select-steps`` keeps a step's learned sampler only where the planner spends
