@@ -206,7 +206,9 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
         t1 = time.perf_counter()
         first = checkpoint.read_meta(workdir)["weights_sha256"]
         lmacro, samplers = load_mechanism(workdir, mechanism, config.refine.planner.candidates)
-        log(f"refinement round: self-play with the samplers just learned ({first[:12]})")
+        log(f"refinement round: self-play with the samplers just learned ({first[:12]})"
+            if samplers else "refinement round: no step was learned in the first round, so "
+                             "it draws from the generic samplers")
         files = selfplay.collect(mechanism, lmacro, demo.roles, data_dir / "refine",
                                  config.refine, spec, progress=log, samplers=samplers,
                                  samplers_from=first)
