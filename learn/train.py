@@ -69,11 +69,16 @@ def learned_name(mechanism: str, step: int) -> str:
     return f"learned:{mechanism}/{step}"
 
 
+def dataset_dir(mechanism: str, data_dir: str | Path | None) -> Path:
+    """Where a mechanism's self-play dataset goes: ``data_dir``, else out/selfplay/<mechanism>."""
+    return Path(data_dir) if data_dir is not None else Path("out/selfplay") / mechanism
+
+
 def _self_play(mechanism, config, log, data_dir):
     """Demonstration -> induced macro -> self-play dataset (resumable); returns (macro, demo
     problem, rows per step, induction seconds, self-play seconds)."""
     t0 = time.perf_counter()
-    data_dir = Path(data_dir) if data_dir is not None else Path("out/selfplay") / mechanism
+    data_dir = dataset_dir(mechanism, data_dir)
     rec = Recording.load(DEMOS / f"{mechanism}.npz")
     demo = demo_problem(rec)
     macro = induce(mechanism, demo.scene, rec)
@@ -193,7 +198,7 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
     refinement round's (``config.refine``) to its ``refine`` subdirectory."""
     t0 = time.perf_counter()
     workdir = Path(workdir)
-    data_dir = Path(data_dir) if data_dir is not None else Path("out/selfplay") / mechanism
+    data_dir = dataset_dir(mechanism, data_dir)
     macro, demo, data, t_ind, t_sp = _self_play(mechanism, config, log, data_dir)
     spec = FeatureSpec()
     learned, models, scorers, metrics = _fit_steps(mechanism, macro, data, config, spec, log)
@@ -257,9 +262,7 @@ def add_scorers(mechanism: str, base: str | Path, workdir: str | Path,
     extra = {k: meta[k] for k in ("macro", "timing", "demo_roles", "selfplay") if k in meta}
     extra["metrics"] = metrics
     extra["scorers_from"] = {
-        "selfplay": {"seeds": list(config.selfplay.seeds),
-                     "objects": list(config.selfplay.objects),
-                     "procedural_seeds": list(config.selfplay.procedural_seeds)},
+        "selfplay": _selfplay_meta(config.selfplay),
         "timing": {"selfplay_s": round(t_sp, 2),
                    "training_s": round(time.perf_counter() - t0 - t_ind - t_sp, 2)},
         "networks_from": str(base)}

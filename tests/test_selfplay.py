@@ -154,10 +154,9 @@ def test_a_refinement_round_draws_from_the_learned_samplers_and_refits_on_both(t
         second[place]["ok"].mean(), first_rows[place]["ok"].mean())
     # round-2 data drawn by other samplers is never reused
     macro, samplers = load_mechanism(ck, MECHANISM)
-    rec = Recording.load(DEMOS / f"{MECHANISM}.npz")
+    roles = demo_problem(Recording.load(DEMOS / f"{MECHANISM}.npz")).roles
     with pytest.raises(ConfigError, match="samplers_from differ"):
-        selfplay.collect(MECHANISM, macro, demo_problem(rec).roles, tmp_path / "sp" / "refine",
-                         refine, samplers=samplers, samplers_from="0" * 64)
+        selfplay.collect(MECHANISM, macro, roles, tmp_path / "sp" / "refine", refine,
+                         samplers=samplers, samplers_from="0" * 64)
     with pytest.raises(ConfigError, match="needs samplers_from"):
-        selfplay.collect(MECHANISM, macro, demo_problem(rec).roles, tmp_path / "other", refine,
-                         samplers=samplers)
+        selfplay.collect(MECHANISM, macro, roles, tmp_path / "other", refine, samplers=samplers)
