@@ -85,6 +85,9 @@ def main(argv=None) -> int:
                    help="roll out K candidates in an operator's first round and twice as many "
                         "in each later one, up to --particles (default: --particles every "
                         "round)")
+    p.add_argument("--survivors", type=int, default=None, metavar="S",
+                   help="samples that must pass an operator before the next one starts "
+                        "(default: --particles // 4); fewer cost less with a precise sampler")
     p.add_argument("--no-gif", action="store_true")
     p.add_argument("--out", type=Path, default=RESULTS / "composition.json",
                    help="results file; its rows of tasks and modes not rerun are kept")
@@ -95,7 +98,7 @@ def main(argv=None) -> int:
     enable_compilation_cache()
     cfg = PlannerConfig(particles=args.particles, candidates=8, rounds=6, budget=args.budget,
                         backend="mujoco", time_limit_s=args.time_limit,
-                        first_batch=args.first_batch)
+                        first_batch=args.first_batch, survivors=args.survivors)
     header = {"machine": platform.platform(), "date": time.strftime("%Y-%m-%d"),
               "config": {k: v for k, v in vars(cfg).items() if k != "motion"},
               "note": "the config of the last run; each row's 'run' has its own settings",
@@ -107,7 +110,8 @@ def main(argv=None) -> int:
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     run_info = {"date": header["date"], "budget": args.budget, "time_limit_s": args.time_limit,
                 "seeds": args.seeds, "first_seed": args.first_seed,
-                "particles": args.particles, "first_batch": args.first_batch}
+                "particles": args.particles, "first_batch": args.first_batch,
+                "survivors": args.survivors}
     old = []
     if out.exists():
         data = json.loads(out.read_text())
@@ -121,10 +125,12 @@ def main(argv=None) -> int:
     rows = [r for r in old if (r["task"], r["mode"]) not in rerun]
     earlier = {(r["task"], r["mode"]): r for r in old} if args.extend else {}
     for (task, mode), was in earlier.items():
-        have = (was["run"].get("particles", 32), was["run"].get("first_batch"))
-        if (task, mode) in rerun and have != (args.particles, args.first_batch):
+        have = (was["run"].get("particles", 32), was["run"].get("first_batch"),
+                was["run"].get("survivors"))
+        want = (args.particles, args.first_batch, args.survivors)
+        if (task, mode) in rerun and have != want:
             p.error(f"--extend: the {task} {mode} row was measured with (particles, first "
-                    f"batch) {have}, not {(args.particles, args.first_batch)}")
+                    f"batch, survivors) {have}, not {want}")
     for task in args.tasks:
         gif_done = args.no_gif
         for mode in args.modes:

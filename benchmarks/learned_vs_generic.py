@@ -89,14 +89,15 @@ def read_results(path: Path) -> tuple[list[dict], dict[tuple[str, str], dict]]:
 
 def stored_generic(path: Path, args) -> dict:
     """The rows of result file ``path``, refused unless every run that wrote it used this
-    run's budget, particles, first batch and time limit."""
+    run's budget, particles, first batch, survivors and time limit."""
     runs, rows = read_results(path)
-    want = (args.budget, args.particles, args.first_batch, args.time_limit)
+    want = (args.budget, args.particles, args.first_batch, args.survivors, args.time_limit)
     for r in runs:
-        have = (r.get("budget"), r.get("particles"), r.get("first_batch"), r.get("time_limit_s"))
+        have = (r.get("budget"), r.get("particles"), r.get("first_batch"), r.get("survivors"),
+                r.get("time_limit_s"))
         if have != want:
             raise SystemExit(f"learned_vs_generic: {path} was measured with (budget, particles, "
-                             f"first batch, time limit) {have}, not {want}")
+                             f"first batch, survivors, time limit) {have}, not {want}")
     return rows
 
 
@@ -159,6 +160,9 @@ def main(argv=None) -> int:
                    help="roll out K candidates in an operator's first round and twice as many "
                         "in each later one, up to --particles (default: --particles every "
                         "round); lowers the particles x steps floor for both samplers")
+    p.add_argument("--survivors", type=int, default=None, metavar="S",
+                   help="samples that must pass an operator before the next one starts "
+                        "(default: --particles // 4); fewer cost less with a precise sampler")
     p.add_argument("--temperature", type=float, default=1.0,
                    help="spread of the learned samplers' mixture components (1: as fitted)")
     p.add_argument("--no-scorers", action="store_true",
@@ -196,11 +200,13 @@ def main(argv=None) -> int:
     if args.combine:
         return combine(args.combine, args.out)
     enable_compilation_cache()
-    cfg = planner_config(args.budget, args.particles, args.time_limit, args.first_batch)
+    cfg = planner_config(args.budget, args.particles, args.time_limit, args.first_batch,
+                         args.survivors)
     seeds = list(range(HELD_OUT_SEEDS, HELD_OUT_SEEDS + args.seeds))
     argv = sys.argv[1:] if argv is None else list(argv)
     header = {"machine": platform.platform(), "date": time.strftime("%Y-%m-%d"),
               "seeds": seeds, "particles": args.particles, "first_batch": args.first_batch,
+              "survivors": args.survivors,
               "temperature": args.temperature, "scorers": not args.no_scorers,
               "budget": args.budget,
               "time_limit_s": args.time_limit,

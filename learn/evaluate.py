@@ -40,11 +40,13 @@ def _print(msg: str) -> None:
 
 
 def planner_config(budget: int = 2000, particles: int = 8, time_limit_s: float = 150.0,
-                   first_batch: int | None = None) -> PlannerConfig:
+                   first_batch: int | None = None, survivors: int | None = None
+                   ) -> PlannerConfig:
     """The settings evaluations plan with: the macro's skeleton alone, native rollouts."""
     return PlannerConfig(particles=particles, candidates=8, rounds=6, budget=budget,
                          backend="mujoco", max_skeletons=1, grow_skeletons=False,
-                         time_limit_s=time_limit_s, first_batch=first_batch)
+                         time_limit_s=time_limit_s, first_batch=first_batch,
+                         survivors=survivors)
 
 
 def solve_instances(mechanism: str, objects, seeds, cfg: PlannerConfig, macro: Macro,
@@ -188,6 +190,7 @@ def evaluate_checkpoint(directory: str | Path, mechanism: str, seeds: int = 2,
                                             "failed": n_failed, "median": median}]}
     report.update({"objects": list(objects), "seeds": seed_list, "budget": cfg.budget,
                    "particles": cfg.particles, "first_batch": cfg.first_batch,
+                   "survivors": cfg.survivors,
                    "evaluation_s": round(time.perf_counter() - t0, 1),
                    "date": time.strftime("%Y-%m-%d")})
     if out is not None:

@@ -75,8 +75,9 @@ def manifest(mechanism: str, macro: Macro, config: SelfPlayConfig, spec: Feature
     import mjx_tamp
 
     planner = dataclasses.asdict(dataclasses.replace(config.planner, seed=0))
-    if planner.get("first_batch") is None:  # unset it searches as before it existed
-        planner.pop("first_batch")
+    for f in ("first_batch", "survivors"):  # unset, they search as before they existed
+        if planner.get(f) is None:
+            planner.pop(f)
     want = {"mechanism": mechanism, "mjx_tamp": mjx_tamp.__version__,
             "macro": [f"{s.schema}({', '.join(s.args)})" for s in macro.steps],
             "feature_spec": spec.to_dict(), "planner": planner,

@@ -85,7 +85,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     problem = envs.make(args.env, args.obj, args.seed)
     config = PlannerConfig(particles=args.particles, budget=args.budget, backend=args.backend,
                            seed=args.seed, rounds=args.rounds,
-                           max_skeleton_length=args.max_length, first_batch=args.first_batch)
+                           max_skeleton_length=args.max_length, first_batch=args.first_batch,
+                           survivors=args.survivors)
     if args.sampler == "learned" and args.mode != "macro":
         raise MjxTampError("--sampler learned needs --mode macro: the learned samplers "
                            "belong to the mechanisms' macros")
@@ -200,6 +201,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="roll out K candidates in each operator's first round and twice as "
                         "many in each later one, up to --particles (fewer samples with a "
                         "precise sampler; default: --particles every round)")
+    s.add_argument("--survivors", type=int, default=None, metavar="S",
+                   help="samples that must pass an operator before the next one starts "
+                        "(default: --particles // 4); fewer cost less with a precise sampler")
     s.add_argument("--max-length", type=int, default=4,
                    help="longest skeleton searched (operators; a macro counts as one)")
     s.add_argument("--budget", type=int, default=20_000, help="rolled-out samples")

@@ -92,7 +92,9 @@ class PlannerConfig:
     ``first_batch`` set, an operator's first round rolls out that many candidates and each
     later round twice as many, up to N: a precise sampler then spends a few rollouts on a
     step where a full batch would have held a success many times over (unset, every round
-    rolls out up to N)."""
+    rolls out up to N). An operator's rounds stop once ``survivors`` samples pass it (default
+    N // 4): the next operator starts from that many distinct states, so fewer cost fewer
+    rollouts where a sampler is precise and leave less to choose from where it is not."""
 
     particles: int = 64
     candidates: int = 8
@@ -109,6 +111,7 @@ class PlannerConfig:
     motion: Motion = Motion()
     collect_all: bool = False  # self-play: keep rolling the last operator for more successes
     first_batch: int | None = None
+    survivors: int | None = None
 
     def __post_init__(self):
         for f in ("particles", "candidates", "rounds", "budget", "max_skeleton_length",
@@ -121,6 +124,11 @@ class PlannerConfig:
                 or not 1 <= self.first_batch <= self.particles):
             raise ConfigError(f"first_batch must be unset or an integer in [1, particles="
                               f"{self.particles}], got {self.first_batch!r}")
+        if self.survivors is not None and (
+                isinstance(self.survivors, bool) or not isinstance(self.survivors, int)
+                or not 1 <= self.survivors <= self.particles):
+            raise ConfigError(f"survivors must be unset or an integer in [1, particles="
+                              f"{self.particles}], got {self.survivors!r}")
         if not 0 <= self.generic_share <= 1:
             raise ConfigError(f"generic_share must be in [0, 1], got {self.generic_share}")
         if not self.time_limit_s > 0:
@@ -659,7 +667,7 @@ class Planner:
                                     int(ids[i])))
                 if last and records and not cfg.collect_all:
                     break
-                if len(records) >= max(1, n // 4):
+                if len(records) >= (cfg.survivors or max(1, n // 4)):
                     break
             st.survived = len(records)
             if progress:

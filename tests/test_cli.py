@@ -33,6 +33,8 @@ def test_render_writes_a_png_of_the_scene(tmp_path):
     (["render", "hook", "--seed", "-1"], "non-negative integer"),
     (["solve", "hook", "--particles", "8", "--first-batch", "16"],
      "first_batch must be unset or an integer in [1, particles=8]"),
+    (["solve", "hook", "--particles", "8", "--survivors", "0"],
+     "survivors must be unset or an integer in [1, particles=8]"),
 ])
 def test_bad_input_is_a_clear_error(argv, message, capsys):
     assert main(argv) == 2

@@ -130,6 +130,19 @@ def test_a_first_batch_rolls_out_few_and_doubles_up_to_the_particles():
     assert runs[2][0].rounds == 1 or runs[2][0].rolled_out < runs[None][0].rolled_out
 
 
+def test_an_operator_stops_at_its_survivors():
+    problem = envs.make("center_of_mass", None, 0)
+    cfg = dataclasses.replace(CONFIG, particles=8, max_skeletons=1, grow_skeletons=False,
+                              first_batch=2, survivors=1)
+    result = Planner(problem.scene, cfg).solve(problem.state, problem.goal,
+                                               [reference_macro("center_of_mass")])
+    assert result.success, result.message
+    assert replay_plan(problem.scene, problem.state, result.steps).reaches(problem.goal)
+    for op in result.accounting[-1]:
+        # rounds stop at the first that passes one: the earlier rounds passed none
+        assert 1 <= op.survived <= min(8, 2 << (op.rounds - 1)), op
+
+
 def test_a_skeletons_tries_keep_the_variant_that_got_furthest():
     untried = success_estimate([], 4)
     assert untried == pytest.approx(1 / 16)
@@ -162,6 +175,8 @@ def test_bad_input_is_refused():
     for bad in (0, 9, 2.0, True):
         with pytest.raises(ConfigError, match="first_batch"):
             PlannerConfig(particles=8, first_batch=bad)
+        with pytest.raises(ConfigError, match="survivors"):
+            PlannerConfig(particles=8, survivors=bad)
     problem = envs.make("hook", None, 0)
     planner = Planner(problem.scene, CONFIG)
     with pytest.raises(PlanningError, match="qpos"):
