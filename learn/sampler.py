@@ -188,6 +188,9 @@ class LearnedSampler:
     normal_z: float = placement.PLACE_NORMAL_Z
     perp_tol: float = contact.PERP_TOL
     tol: float = placement.PENETRATION_TOL
+    trained_on: tuple[frozenset[str] | None, ...] = ()
+    """Per argument of the step it samples for, the objects its training instances bound there
+    (None: one object, not varied in training); see :func:`mjx_tamp.planner.untrained_steps`."""
 
     def __post_init__(self):
         kind = _sampler_kind(self.kind)

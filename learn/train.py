@@ -287,18 +287,43 @@ def load_mechanism(directory: str | Path, mechanism: str | None = None,
     except (KeyError, MjxTampError) as exc:
         raise CheckpointError(f"{directory}: no valid macro in meta.json ({exc})") from exc
     samplers = {}
+    trained = trained_objects(meta)
     for key, fitted in models.items():
         k, slot = key.split(":")
         name = learned_name(meta["mechanism"], int(k))
+        args = macro.steps[int(k)].args if int(k) < len(macro.steps) else ()
         try:
             sampler = LearnedSampler(slot, fitted, spec, name, candidates,
                                      temperature=temperature,
-                                     scorer=scorers.get(key) if use_scorers else None)
+                                     scorer=scorers.get(key) if use_scorers else None,
+                                     trained_on=tuple(trained.get(a) for a in args))
         except ConfigError as exc:  # weights of another spec version, or a hand-edited meta
             raise CheckpointError(f"{directory}: model {key!r} does not fit the checkpoint's "
                                   f"feature spec version {spec.version} ({exc})") from exc
         samplers[name] = {SlotKind(slot): sampler}
     return macro, samplers
+
+
+def trained_objects(meta: dict) -> dict[str, frozenset[str]]:
+    """{macro variable: the objects self-play bound it to}, from a checkpoint's meta: for the
+    variable of the role whose objects training varied (the environment's ``variant_role``),
+    those objects; for each support (the table, block or slope a step acts on: fixtures of the
+    scene, one and the same in every training instance), that support. Empty where the meta
+    does not say. Other movables (a target, a cube) go by scene-specific names and are not
+    told apart."""
+    mechanism, roles = meta.get("mechanism"), meta.get("demo_roles") or {}
+    if mechanism not in envs.ALL or "selfplay" not in meta:
+        return {}
+    out = {var: frozenset({var.removeprefix("?")})
+           for var, kind in (meta.get("macro") or {}).get("params", ()) if kind == "support"}
+    role = envs.ENVS[mechanism].variant_role
+    if role in roles:
+        objects: set[str] = set()
+        for r in (meta["selfplay"], meta.get("refine")):
+            if r:  # a round that named no objects drew all of the environment's
+                objects |= set(r.get("objects") or envs.variants(mechanism))
+        out[f"?{roles[role]}"] = frozenset(objects)
+    return out
 
 
 def default_checkpoint(mechanism: str) -> Path:

@@ -260,18 +260,24 @@ def by_basis_steps(ops: Sequence[GroundOp], macros: Mapping[str, Macro],
 def sampler_variants(skel: Sequence[GroundOp],
                      by_steps: Mapping[str, Sequence[tuple[tuple[str, ...], Sequence[GroundOp]]]],
                      macros: Mapping[str, Macro], basis: Mapping[str, Schema],
-                     limit: int = MAX_VARIANTS) -> list[list[GroundOp]]:
+                     limit: int = MAX_VARIANTS,
+                     samplers: Mapping[str, Mapping[SlotKind, Sampler]] | None = None,
+                     init: frozenset[Atom] | None = None) -> list[list[GroundOp]]:
     """``skel`` and other operator sequences (``by_steps``, from
     :func:`by_basis_steps`) of the same basis steps whose samplers differ: a hook's pull and a
     poke's push are both grasp, move-with-contact and place, and only their learned samplers
     tell them apart; an edge push followed by the lever's place and grasp covers a plain push
     and a lever. ``skel`` and at most ``limit - 1`` others, the fewest steps left to generic
     samplers first (none with more than ``skel`` leaves to them: generic candidates join every
-    learned step anyway), then the fewest operators, ``skel`` first among equals."""
+    learned step anyway), then the fewest learned steps bound to objects their samplers never
+    saw in training (:func:`untrained_steps`, with ``samplers``), then the fewest operators,
+    ``skel`` first among equals. Given the symbolic state ``init`` the skeleton starts from,
+    only sequences whose every operator applies in turn (a suffix of slope_blocker needs the
+    blocker on the slope first)."""
     target = _steps_of_all(skel, macros, basis)
     found: list[list[GroundOp]] = []
 
-    def cover(i: int, prefix: list[GroundOp]) -> None:
+    def cover(i: int, prefix: list[GroundOp], state: frozenset[Atom] | None) -> None:
         if len(found) >= SEGMENTATIONS:
             return
         if i == len(target):
@@ -280,14 +286,17 @@ def sampler_variants(skel: Sequence[GroundOp],
         for sig, ops in by_steps.get(target[i], ()):
             if target[i:i + len(sig)] == sig:
                 for o in ops:
-                    cover(i + len(sig), prefix + [o])
+                    if state is None:
+                        cover(i + len(sig), prefix + [o], None)
+                    elif o.applicable(state):
+                        cover(i + len(sig), prefix + [o], o.apply(state))
 
-    cover(0, [])
+    cover(0, [], init)
 
-    def rank(seq) -> tuple[int, int]:
+    def rank(seq) -> tuple[int, int, int]:
         generic = sum(all(v == GENERIC for v in names.values())
                       for o in seq for _, names in expand(o, macros, basis))
-        return generic, len(seq)
+        return generic, untrained_steps(seq, macros, basis, samplers or {}), len(seq)
 
     most = rank(skel)[0]
     ranked = sorted(((rank(q), q) for q in found), key=lambda e: e[0])
@@ -299,6 +308,25 @@ def sampler_variants(skel: Sequence[GroundOp],
             others.append(seq)
     # a stable sort: ``skel``, listed first, stays before the others of its rank
     return sorted([list(skel)] + others, key=rank)
+
+
+def untrained_steps(seq: Sequence[GroundOp], macros: Mapping[str, Macro],
+                    basis: Mapping[str, Schema],
+                    samplers: Mapping[str, Mapping[SlotKind, Sampler]]) -> int:
+    """The steps of ``seq`` whose learned sampler's training never bound an object where the
+    step has it (the sampler's ``trained_on``): the hook, trained on the L-stick and asked to
+    pull with a wooden stick, proposed almost only pulls that failed the cheap checks, where
+    the poke, trained on that stick, kept 18 of 64."""
+    n = 0
+    for op in seq:
+        for step, names in expand(op, macros, basis):
+            for slot, name in names.items():
+                seen = getattr(samplers.get(name, {}).get(slot), "trained_on", ())
+                if any(objs is not None and a not in objs
+                       for a, objs in zip(step.args, seen, strict=False)):
+                    n += 1
+                    break
+    return n
 
 
 def success_estimate(tries: Sequence[Sequence[OpStats]], n_steps: int) -> float:
@@ -513,29 +541,40 @@ class Planner:
         found: list[list[list[GroundOp]]] = []
         variant_tries: list[list[list[list[OpStats]]]] = []
         last_variant: list[int | None] = []
-        pool, j = cfg.max_skeletons, 0
+        # Each round tries the pool's skeletons by how many learned steps they leave to
+        # objects their samplers never saw in training (:func:`untrained_steps`), fewest first,
+        # then in the order found: poke_slope_blocker's composition came 8th, after skeletons
+        # that pulled the cube out with the L-stick-trained hook's samplers on the wooden stick,
+        # or placed it on the slope with no blocker there (center_of_mass's placement, trained
+        # onto a block), and failed: at their last step, after 384 rollouts, when the pull
+        # was the poke's.
+        untrained: list[int] = []
+        pool, j, order = cfg.max_skeletons, 0, []
         while True:
-            if j >= len(found):
-                if len(found) < pool and (skel := next(gen, None)) is not None:
-                    found.append(sampler_variants(skel, by_steps, macro_map, self.basis))
+            if j >= len(order):
+                while len(found) < pool and (skel := next(gen, None)) is not None:
+                    found.append(sampler_variants(skel, by_steps, macro_map, self.basis,
+                                                  samplers=self.samplers, init=s0))
                     variant_tries.append([[] for _ in found[-1]])
                     last_variant.append(None)
-                elif found:
-                    pool, j = len(found) + (cfg.max_skeletons if cfg.grow_skeletons else 0), 0
-                    continue
-                else:
+                    untrained.append(untrained_steps(found[-1][0], macro_map, self.basis,
+                                                     self.samplers))
+                if not found:
                     break
-            variants, per_variant = found[j], variant_tries[j]
+                order = sorted(range(len(found)), key=lambda i: (untrained[i], i))
+                pool, j = len(found) + (cfg.max_skeletons if cfg.grow_skeletons else 0), 0
+            i = order[j]
+            variants, per_variant = found[i], variant_tries[i]
             n_steps = len(_steps_of_all(variants[0], macro_map, self.basis))
-            v = next_variant(per_variant, n_steps, last_variant[j])
-            last_variant[j] = v
+            v = next_variant(per_variant, n_steps, last_variant[i])
+            last_variant[i] = v
             skel = variants[v]
             j += 1
             names = [str(o) for o in skel]
             tried.append(names)
             if progress:
                 which = f", variant {v + 1} of {len(variants)}" if len(variants) > 1 else ""
-                progress(f"skeleton {j} (try {len(tried)}{which}): {' -> '.join(names)}")
+                progress(f"skeleton {i + 1} (try {len(tried)}{which}): {' -> '.join(names)}")
             key, sub = jax.random.split(key)
             steps = [s for op in skel for s in expand(op, macro_map, self.basis)]
             stats: list[OpStats] = []

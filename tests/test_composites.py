@@ -15,6 +15,7 @@ from mjx_tamp.planner import (
     by_basis_steps,
     expand,
     sampler_variants,
+    untrained_steps,
 )
 from mjx_tamp.playback import replay_plan
 from mjx_tamp.symbolic import (
@@ -126,6 +127,42 @@ def test_one_skeleton_carries_every_mechanism_with_its_steps(problems, initial, 
         assert len(variants) == 1, variants
 
 
+def test_a_suffix_needs_what_its_prefix_put_in_place():
+    parts = {q.name: q for m in mechanism_macros("poke_slope_blocker")[0]
+             for q in macro_parts(m, BASIS)}
+    last = parts["slope_blocker[3:]"]
+    assert [str(lit) for lit in last.context] == ["(on ?wooden_stick ?slope)"]
+    assert "(on ?wooden_stick ?slope)" in map(str, last.to_schema(BASIS).pre)
+    for name in ("hook[1:]", "poke[1:]", "lever[1:]", "center_of_mass[1:]", "slope_blocker[1:]"):
+        assert parts[name].context == (), name  # after their first grasp: nothing put anywhere
+
+
+def test_variants_apply_in_turn_and_count_objects_their_samplers_never_saw(problems, initial):
+    name = "poke_slope_blocker"
+    macros, samplers = mechanism_macros(name, learned=True)
+    gen, table, ops = _compositions(problems[name], macros, initial[name])
+    found = dict((tuple(steps), s) for s, steps in itertools.islice(gen, 8))
+    # out of the tunnel, then onto the slope with no blocker there
+    doomed = found[tuple(EXPECTED[name][:3]) + ("grasp(target)", "place(target, slope)")]
+    by_steps, init = by_basis_steps(ops, table, BASIS), symbolic_state(initial[name])
+    assert any(v[-1].schema.name == "slope_blocker[3:]"
+               for v in sampler_variants(doomed, by_steps, table, BASIS))
+    # ... but not where the stick is not yet on the slope
+    variants = sampler_variants(doomed, by_steps, table, BASIS, samplers=samplers, init=init)
+    assert "slope_blocker[3:]" not in {v[-1].schema.name for v in variants}, variants
+    # the L-stick-trained hook on the wooden stick (grasp, pull, put down) and
+    # center_of_mass's placement of the cube: objects their samplers never saw
+    assert [str(o) for o in variants[0]][0].startswith("poke(")
+    assert untrained_steps(variants[0], table, BASIS, samplers) == 1
+    hooked = next(v for v in variants if v[0].schema.name == "hook")
+    assert untrained_steps(hooked, table, BASIS, samplers) >= 3  # its grasp, pull, put-down
+    composition = found[tuple(EXPECTED[name])]
+    best = sampler_variants(composition, by_steps, table, BASIS, samplers=samplers,
+                            init=init)[0]
+    assert best[0].schema.name == "poke[:3]"
+    assert untrained_steps(best, table, BASIS, samplers) == 0
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", envs.COMPOSITES)
 def test_a_composite_is_solved_with_learned_mechanisms_and_replays(name, problems):
@@ -134,6 +171,9 @@ def test_a_composite_is_solved_with_learned_mechanisms_and_replays(name, problem
     result = Planner(p.scene, CONFIG, samplers).solve(p.state, p.goal, macros)
     assert result.success, result.message
     assert [s.op for s in result.steps] == EXPECTED[name], result.skeleton
+    # first tried at the first or second try, before the skeletons whose learned steps meet
+    # objects their samplers never saw (poke_slope_blocker's came 8th)
+    assert result.skeletons_tried.index(result.skeleton) <= 1, result.skeletons_tried
     learned = {s.sampler for s in result.steps} - {"generic"}
     assert learned, "some step drew from a learned sampler"
     replay = replay_plan(p.scene, p.state, result.steps)

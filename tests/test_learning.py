@@ -9,6 +9,7 @@ import pytest
 from learn import checkpoint, mdn, scorer
 from learn.training import TrainConfig, context_z, fit, log_likelihood, sample
 from mjx_tamp.errors import CheckpointError, ConfigError
+from mjx_tamp.symbolic import SlotKind
 
 SPEC = {"name": "synthetic", "version": 1, "context": ["x"]}
 
@@ -235,3 +236,18 @@ def test_shipped_checkpoints_have_a_learned_sampler_for_every_step(mechanism, sc
         assert name in samplers
         want = [] if k in generic else [name]
         assert list(dict(step.samplers).values()) == want, (k, step.samplers)
+
+
+def test_a_checkpoint_says_which_objects_its_samplers_saw():
+    from learn.train import default_checkpoint, load_mechanism, trained_objects
+
+    meta = json.loads((default_checkpoint("hook") / "meta.json").read_text())
+    assert trained_objects(meta) == {"?l_stick": {"l_stick"}, "?table": {"table"}}
+    # named no objects: all of the environment's; the support is the scene's own
+    meta = json.loads((default_checkpoint("center_of_mass") / "meta.json").read_text())
+    assert trained_objects(meta) == {"?plate": {"plate", "calculator", "document"},
+                                     "?block": {"block"}}
+    assert trained_objects({"mechanism": "hook"}) == {}  # a meta that does not say
+    _, samplers = load_mechanism(default_checkpoint("hook"), "hook")
+    pull = samplers["learned:hook/1"][SlotKind.CONTACT]
+    assert pull.trained_on == ({"l_stick"}, None, {"table"})  # (tool, target, table)

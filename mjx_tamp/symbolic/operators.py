@@ -236,6 +236,7 @@ class Macro:
     params: tuple[tuple[str, ObjType], ...]
     steps: tuple[Step, ...]
     part: bool = False  # made by :func:`macro_parts`
+    context: tuple[Lit, ...] = ()  # preconditions beyond its steps' (a suffix's, see macro_parts)
 
     def to_schema(self, basis: Mapping[str, Schema]) -> Schema:
         """The macro as one schema whose pre/add/delete compose its steps in order.
@@ -270,6 +271,7 @@ class Macro:
                   [a for a in sa if a not in add]
             dele = [d for d in dele if d not in sa] + [d for d in sd if d not in dele]
             touched |= set(step.args)
+        pre += [lit for lit in self.context if lit not in pre]
         return Schema(self.name, OpKind.MACRO, self.params, tuple(pre), tuple(add), tuple(dele),
                       slots=tuple(k for st in self.steps for k in basis[st.schema].slots),
                       n_steps=len(self.steps), part=self.part)
@@ -281,6 +283,11 @@ def macro_parts(macro: Macro, basis: Mapping[str, Schema]) -> list[Macro]:
     Prefixes of two or more steps that leave the hand empty (``name[:k]``: a hook's pull without
     taking the target) and suffixes that start right after a grasp (``name[k:]``: a lever
     entered with the weight already in hand). Each is a macro with the same step samplers.
+    A suffix also needs what its prefix put where (its ``on`` effects): the demonstration, and
+    the training of its samplers, showed it only there. Without that, slope_blocker's last
+    step alone placed poke_slope_blocker's cube on a slope with no blocker on it: four of
+    the eight skeletons tried before the composition did, and each such try that got the cube
+    out of the tunnel spent 384 rollouts at that step, none kept.
     """
     out = []
     n = len(macro.steps)
@@ -290,13 +297,17 @@ def macro_parts(macro: Macro, basis: Mapping[str, Schema]) -> list[Macro]:
         if k >= 2 and (empty in last.add or (empty in last.pre and empty not in last.delete)):
             out.append(_part(macro, f"{macro.name}[:{k}]", macro.steps[:k]))
         if last.kind is OpKind.GRASP:
-            out.append(_part(macro, f"{macro.name}[{k}:]", macro.steps[k:]))
+            before = Macro(macro.name, macro.params, macro.steps[:k]).to_schema(basis)
+            out.append(_part(macro, f"{macro.name}[{k}:]", macro.steps[k:],
+                             tuple(lit for lit in before.add if lit.pred is Pred.ON)))
     return out
 
 
-def _part(macro: Macro, name: str, steps: tuple[Step, ...]) -> Macro:
-    used = {a for st in steps for a in st.args}
-    return Macro(name, tuple((v, t) for v, t in macro.params if v in used), steps, part=True)
+def _part(macro: Macro, name: str, steps: tuple[Step, ...],
+          context: tuple[Lit, ...] = ()) -> Macro:
+    used = {a for st in steps for a in st.args} | {a for lit in context for a in lit.args}
+    return Macro(name, tuple((v, t) for v, t in macro.params if v in used), steps, part=True,
+                 context=context)
 
 
 def _rename(lit: Lit, rename: Mapping[str, str]) -> Lit:
