@@ -119,16 +119,12 @@ class PlannerConfig:
             v = getattr(self, f)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"{f} must be a positive integer, got {v!r}")
-        if self.first_batch is not None and (
-                isinstance(self.first_batch, bool) or not isinstance(self.first_batch, int)
-                or not 1 <= self.first_batch <= self.particles):
-            raise ConfigError(f"first_batch must be unset or an integer in [1, particles="
-                              f"{self.particles}], got {self.first_batch!r}")
-        if self.survivors is not None and (
-                isinstance(self.survivors, bool) or not isinstance(self.survivors, int)
-                or not 1 <= self.survivors <= self.particles):
-            raise ConfigError(f"survivors must be unset or an integer in [1, particles="
-                              f"{self.particles}], got {self.survivors!r}")
+        for f in ("first_batch", "survivors"):
+            v = getattr(self, f)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int)
+                                  or not 1 <= v <= self.particles):
+                raise ConfigError(f"{f} must be unset or an integer in [1, particles="
+                                  f"{self.particles}], got {v!r}")
         if not 0 <= self.generic_share <= 1:
             raise ConfigError(f"generic_share must be in [0, 1], got {self.generic_share}")
         if not self.time_limit_s > 0:
@@ -521,10 +517,10 @@ class Planner:
         accounting: list[list[OpStats]] = []
         rolled = 0
         failure = Failure.NO_SKELETON
-        # The first max_skeletons skeletons, shortest first, each searched in turn; when all
-        # have failed the round starts again with fresh samples and max_skeletons more
-        # skeletons after them, until the budget is spent (a fixed pool kept a learned
-        # composition that ranked 13th out of reach for 262 tries).
+        # A round searches the first max_skeletons skeletons found (shortest first), in the
+        # order given below; when all have failed the next round searches them again with
+        # fresh samples, and max_skeletons more, until the budget is spent (a fixed pool kept a
+        # learned composition that ranked 13th out of reach for 262 tries).
         s0 = symbolic_state(atoms0)
         gen = _distinct(skeletons(s0, goal, ops, cfg.max_skeleton_length), s0, macro_map,
                         self.basis)
