@@ -11,6 +11,13 @@ row), prints a table, and renders one solved plan per task as
     python benchmarks/composition.py --seeds 2 --budget 8000     # about an hour on 2 cores
     python benchmarks/composition.py --modes generic --first-seed 5 --seeds 5 --extend
                                                 # seeds 5-9 added to the rows' earlier seeds
+    python benchmarks/composition.py --recount --out F   # F's comparisons again, from its runs
+
+A learned row is compared with the generic row of its task that was searched the same way
+(particles, first batch, survivors), on the seeds both ran, by the medians over every seed with
+the unsolved ones included: an unsolved generic seed counts at the samples it had spent, a
+lower bound on what it needed, and an unsolved learned seed as never finishing. The ratio is so
+a lower bound on how many times fewer samples the learned samplers need.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ import time
 from pathlib import Path
 
 import envs
+from learn.evaluate import fewer_at_least, median_bounds
 from learn.library import mechanism_macros
 from mjx_tamp.planner import Planner, PlannerConfig
 from mjx_tamp.playback import render_replay, replay_plan
@@ -69,6 +77,48 @@ def summarise(task: str, mode: str, runs: list[dict]) -> dict:
             "median_skeletons_tried": med("skeletons_tried"), "runs": runs}
 
 
+def settings(row: dict) -> tuple:
+    """What a row's search depended on besides its budget and time limit (which only cut
+    a run short: its samples stay a lower bound)."""
+    run = row["run"]
+    return run.get("particles", 32), run.get("first_batch"), run.get("survivors")
+
+
+def against_generic(rows: list[dict]) -> None:
+    """Give each learned row, where a generic row of its task was searched the same way, the
+    comparison over the seeds both ran: the medians over every seed, the unsolved included
+    (generic's at least, learned's at most), and so how many times fewer samples learned needs
+    at least."""
+    generic = {(r["task"], settings(r)): r for r in rows if r["mode"] == "generic"}
+    for r in rows:
+        g = generic.get((r["task"], settings(r))) if r["mode"] == "learned" else None
+        r.pop("vs_generic", None)
+        if g is None:
+            continue
+        by_seed = {x["seed"]: x for x in g["runs"]}
+        learned = [x for x in r["runs"] if x["seed"] in by_seed]
+        if not learned:
+            continue
+        base = [by_seed[x["seed"]] for x in learned]
+        r["vs_generic"] = {"seeds": [x["seed"] for x in learned],
+                           "generic_median_at_least": median_bounds(base)[0],
+                           "learned_median_at_most": median_bounds(learned)[1],
+                           "fewer_at_least": fewer_at_least(base, learned)}
+
+
+def print_table(rows: list[dict]) -> None:
+    print(f"\n{'task':<30}{'mode':<9}{'success':>8}{'med samples':>12}{'med wall s':>11}"
+          f"{'skeletons':>10}{'fewer >=':>9}")
+    for r in rows:
+        vs = r.get("vs_generic", {}).get("fewer_at_least")
+        print(f"{r['task']:<30}{r['mode']:<9}{r['success_rate']:>8.2f}"
+              f"{fmt(r['median_samples']):>12}{fmt(r['median_wall_s']):>11}"
+              f"{fmt(r['median_skeletons_tried']):>10}{fmt(vs):>9}")
+    print("fewer >=: on the seeds both ran, generic's median samples over every seed (an "
+          "unsolved one counted at what it spent) over learned's (an unsolved one never "
+          "finishing)")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--tasks", nargs="*", default=list(envs.COMPOSITES))
@@ -89,6 +139,9 @@ def main(argv=None) -> int:
                    help="samples that must pass an operator before the next one starts "
                         "(default: --particles // 4); fewer cost less with a precise sampler")
     p.add_argument("--no-gif", action="store_true")
+    p.add_argument("--recount", action="store_true",
+                   help="run nothing: compare the --out file's stored rows again (learned "
+                        "against generic) and print its table")
     p.add_argument("--out", type=Path, default=RESULTS / "composition.json",
                    help="results file; its rows of tasks and modes not rerun are kept")
     args = p.parse_args(argv)
@@ -121,6 +174,13 @@ def main(argv=None) -> int:
                                  "time_limit_s": was["config"]["time_limit_s"],
                                  "seeds": r.get("n_seeds")})
             old.append(r)
+    if args.recount:
+        if not old:
+            p.error(f"--recount: {out} holds no rows")
+        against_generic(old)
+        out.write_text(json.dumps([data[0]] + old, indent=1))
+        print_table(old)
+        return 0
     rerun = {(t, m) for t in args.tasks for m in args.modes}
     rows = [r for r in old if (r["task"], r["mode"]) not in rerun]
     earlier = {(r["task"], r["mode"]): r for r in old} if args.extend else {}
@@ -156,13 +216,9 @@ def main(argv=None) -> int:
             order = {(t, m): i for i, (t, m) in enumerate(
                 (t, m) for t in envs.COMPOSITES for m in MODES)}
             rows.sort(key=lambda r: order[r["task"], r["mode"]])
+            against_generic(rows)
             out.write_text(json.dumps([{"header": header}] + rows, indent=1))
-    print(f"\n{'task':<30}{'mode':<9}{'success':>8}{'med samples':>12}{'med wall s':>11}"
-          f"{'skeletons':>10}")
-    for r in rows:
-        print(f"{r['task']:<30}{r['mode']:<9}{r['success_rate']:>8.2f}"
-              f"{fmt(r['median_samples']):>12}{fmt(r['median_wall_s']):>11}"
-              f"{fmt(r['median_skeletons_tried']):>10}")
+    print_table(rows)
     print(f"wrote {out}")
     return 0
 

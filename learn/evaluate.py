@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import shutil
 import statistics
 import sys
@@ -101,6 +102,28 @@ def summary(runs):
     """(fraction solved, median samples of the solved runs or None, one at a time)."""
     ok = [r["samples"] for r in runs if r["success"]]
     return (len(ok) / len(runs), statistics.median(ok) if ok else None, one_at_a_time(runs))
+
+
+def median_bounds(runs) -> tuple[float, float | None]:
+    """Bounds on the median samples to the first solution over all of ``runs``, the unsolved
+    ones included, where :func:`summary`'s median leaves them out (and so flatters a sampler
+    that fails on the hard instances). An unsolved run would have needed at least what it had
+    spent when it stopped, the lower bound; or it might never have finished, the upper bound
+    (None where half the runs or more are unsolved)."""
+    lower = statistics.median(r["samples"] for r in runs)
+    upper = statistics.median(r["samples"] if r["success"] else math.inf for r in runs)
+    return float(lower), None if math.isinf(upper) else float(upper)
+
+
+def fewer_at_least(baseline, runs) -> float | None:
+    """How many times fewer samples ``runs`` need than ``baseline`` at least, instance by
+    instance the same (the median over all instances, baseline's lower bound over runs' upper
+    bound); None where runs' upper bound is unknown."""
+    if len(baseline) != len(runs):
+        raise ValueError(f"{len(baseline)} baseline runs against {len(runs)}")
+    lower, _ = median_bounds(baseline)
+    _, upper = median_bounds(runs)
+    return None if not upper else round(lower / upper, 2)
 
 
 def cost(runs, budget: int) -> tuple[int, float]:

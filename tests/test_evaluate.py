@@ -66,6 +66,24 @@ def test_an_unsolved_instance_counts_as_the_whole_budget():
 
 
 @pytest.mark.slow
+def test_the_median_over_every_instance_is_bounded_by_what_the_unsolved_spent():
+    """Solved 10, 20, 30 and unsolved after 700 and 800: the middle one is 30 whether the
+    unsolved would have needed just what they spent or never finished. Over the solved alone
+    it would be 20, which flatters a sampler that fails the hard instances. With half of them
+    unsolved the median could be anything from the lower bound up."""
+    runs = [{"success": True, "samples": n} for n in (10, 20, 30)] + [
+        {"success": False, "samples": n} for n in (700, 800)]
+    assert evaluate.median_bounds(runs) == (30.0, 30.0)
+    half = runs[:2] + runs[3:]
+    assert evaluate.median_bounds(half) == (360.0, None)
+    learned = [{"success": True, "samples": n} for n in (2, 3, 4, 5, 6)]
+    assert evaluate.fewer_at_least(runs, learned) == 7.5
+    assert evaluate.fewer_at_least(half, learned[:4]) == 102.86  # 360 over 3.5
+    assert evaluate.fewer_at_least(learned[:4], half) is None
+    with pytest.raises(ValueError, match="5 baseline runs against 4"):
+        evaluate.fewer_at_least(runs, learned[:4])
+
+
 def test_an_evaluation_is_written_beside_the_same_weights(tmp_path):
     """The shipped center_of_mass on one validation seed per object: every instance solved
     (its held-out record is 60 of 60), the report in the copy's meta.json, the weights and the
