@@ -33,6 +33,7 @@ from pathlib import Path
 import envs
 from learn.evaluate import fewer_at_least, median_bounds
 from learn.library import mechanism_macros
+from mjx_tamp.cli import add_batch_options
 from mjx_tamp.planner import Planner, PlannerConfig
 from mjx_tamp.playback import render_replay, replay_plan
 from mjx_tamp.sim.cache import enable_compilation_cache
@@ -131,13 +132,7 @@ def main(argv=None) -> int:
     p.add_argument("--budget", type=int, default=20_000)
     p.add_argument("--time-limit", type=float, default=1200.0, help="seconds per solve")
     p.add_argument("--particles", type=int, default=32)
-    p.add_argument("--first-batch", type=int, default=None, metavar="K",
-                   help="roll out K candidates in an operator's first round and twice as many "
-                        "in each later one, up to --particles (default: --particles every "
-                        "round)")
-    p.add_argument("--survivors", type=int, default=None, metavar="S",
-                   help="samples that must pass an operator before the next one starts "
-                        "(default: --particles // 4); fewer cost less with a precise sampler")
+    add_batch_options(p)
     p.add_argument("--no-gif", action="store_true")
     p.add_argument("--recount", action="store_true",
                    help="run nothing: compare the --out file's stored rows again (learned "

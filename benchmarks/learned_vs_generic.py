@@ -38,6 +38,7 @@ from envs.macros import reference_macro
 from learn import checkpoint, selfplay
 from learn.evaluate import fewer_at_least, median_bounds, planner_config, solve_instances, summary
 from learn.train import LearnConfig, default_checkpoint, load_mechanism, train_mechanism
+from mjx_tamp.cli import add_batch_options
 from mjx_tamp.sim.cache import enable_compilation_cache
 
 RESULTS = Path(__file__).parent / "results"
@@ -168,13 +169,7 @@ def main(argv=None) -> int:
     p.add_argument("--particles", type=int, default=8,
                    help="particles per step: samples to the first solution cannot fall below "
                         "particles x steps, so a large batch hides a sampler's precision")
-    p.add_argument("--first-batch", type=int, default=None, metavar="K",
-                   help="roll out K candidates in an operator's first round and twice as many "
-                        "in each later one, up to --particles (default: --particles every "
-                        "round); lowers the particles x steps floor for both samplers")
-    p.add_argument("--survivors", type=int, default=None, metavar="S",
-                   help="samples that must pass an operator before the next one starts "
-                        "(default: --particles // 4); fewer cost less with a precise sampler")
+    add_batch_options(p)
     p.add_argument("--temperature", type=float, default=1.0,
                    help="spread of the learned samplers' mixture components (1: as fitted)")
     p.add_argument("--no-scorers", action="store_true",

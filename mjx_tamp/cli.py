@@ -170,6 +170,19 @@ def _cmd_probe(args: argparse.Namespace) -> int:
     return 0 if done else 1
 
 
+
+def add_batch_options(p: argparse.ArgumentParser) -> None:
+    """``--first-batch`` and ``--survivors`` (:class:`PlannerConfig`'s ``first_batch`` and
+    ``survivors``), the same in ``solve`` and the benchmarks."""
+    p.add_argument("--first-batch", type=int, default=None, metavar="K",
+                   help="roll out K candidates in each operator's first round and twice as "
+                        "many in each later one, up to --particles (fewer samples with a "
+                        "precise sampler, and a lower particles x steps floor; default: "
+                        "--particles every round)")
+    p.add_argument("--survivors", type=int, default=None, metavar="S",
+                   help="samples that must pass an operator before the next one starts "
+                        "(default: --particles // 4); fewer cost less with a precise sampler")
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mjx-tamp", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -197,13 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--backend", choices=("auto", "mjx", "mujoco"), default="auto")
     s.add_argument("--particles", type=int, default=64)
     s.add_argument("--rounds", type=int, default=6)
-    s.add_argument("--first-batch", type=int, default=None, metavar="K",
-                   help="roll out K candidates in each operator's first round and twice as "
-                        "many in each later one, up to --particles (fewer samples with a "
-                        "precise sampler; default: --particles every round)")
-    s.add_argument("--survivors", type=int, default=None, metavar="S",
-                   help="samples that must pass an operator before the next one starts "
-                        "(default: --particles // 4); fewer cost less with a precise sampler")
+    add_batch_options(s)
     s.add_argument("--max-length", type=int, default=4,
                    help="longest skeleton searched (operators; a macro counts as one)")
     s.add_argument("--budget", type=int, default=20_000, help="rolled-out samples")
