@@ -31,7 +31,7 @@ import time
 from pathlib import Path
 
 import envs
-from learn.evaluate import fewer_at_least, median_bounds
+from learn import evaluate
 from learn.library import mechanism_macros
 from mjx_tamp.cli import add_batch_options
 from mjx_tamp.planner import Planner, PlannerConfig
@@ -85,7 +85,7 @@ def settings(row: dict) -> tuple:
     return run.get("particles", 32), run.get("first_batch"), run.get("survivors")
 
 
-def against_generic(rows: list[dict]) -> None:
+def add_vs_generic(rows: list[dict]) -> None:
     """Give each learned row, where a generic row of its task was searched the same way, the
     comparison over the seeds both ran: the medians over every seed, the unsolved included
     (generic's at least, learned's at most), and so how many times fewer samples learned needs
@@ -102,9 +102,7 @@ def against_generic(rows: list[dict]) -> None:
             continue
         base = [by_seed[x["seed"]] for x in learned]
         r["vs_generic"] = {"seeds": [x["seed"] for x in learned],
-                           "generic_median_at_least": median_bounds(base)[0],
-                           "learned_median_at_most": median_bounds(learned)[1],
-                           "fewer_at_least": fewer_at_least(base, learned)}
+                           **evaluate.against_generic(base, learned)}
 
 
 def print_table(rows: list[dict]) -> None:
@@ -172,7 +170,7 @@ def main(argv=None) -> int:
     if args.recount:
         if not old:
             p.error(f"--recount: {out} holds no rows")
-        against_generic(old)
+        add_vs_generic(old)
         out.write_text(json.dumps([data[0]] + old, indent=1))
         print_table(old)
         return 0
@@ -211,7 +209,7 @@ def main(argv=None) -> int:
             order = {(t, m): i for i, (t, m) in enumerate(
                 (t, m) for t in envs.COMPOSITES for m in MODES)}
             rows.sort(key=lambda r: order[r["task"], r["mode"]])
-            against_generic(rows)
+            add_vs_generic(rows)
             out.write_text(json.dumps([{"header": header}] + rows, indent=1))
     print_table(rows)
     print(f"wrote {out}")

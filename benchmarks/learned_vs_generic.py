@@ -36,7 +36,7 @@ from pathlib import Path
 import envs
 from envs.macros import reference_macro
 from learn import checkpoint, selfplay
-from learn.evaluate import fewer_at_least, median_bounds, planner_config, solve_instances, summary
+from learn.evaluate import against_generic, planner_config, solve_instances, summary
 from learn.train import LearnConfig, default_checkpoint, load_mechanism, train_mechanism
 from mjx_tamp.cli import add_batch_options
 from mjx_tamp.sim.cache import enable_compilation_cache
@@ -112,14 +112,6 @@ def reused(rows: dict, mech: str, split: str, objects, seeds, path: Path) -> lis
     return [have[(o, s)] for o in objects for s in seeds]
 
 
-def bounds(generic: list[dict], learned: list[dict]) -> dict:
-    """The medians over every instance, the unsolved included: generic's at least, learned's
-    at most, and so how many times fewer samples learned needs at least."""
-    return {"generic_median_at_least": median_bounds(generic)[0],
-            "learned_median_at_most": median_bounds(learned)[1],
-            "fewer_at_least": fewer_at_least(generic, learned)}
-
-
 def write_results(path: Path, runs: list[dict], rows: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps([{"header": {"runs": runs}}, *rows.values()], indent=1))
@@ -149,7 +141,7 @@ def combine(paths: list[Path], out: Path) -> int:
         runs += file_runs
         rows.update(file_rows)
     for r in rows.values():  # files written before the bounds were recorded get them too
-        r.update(bounds(r["generic_runs"], r["learned_runs"]))
+        r.update(against_generic(r["generic_runs"], r["learned_runs"]))
     write_results(out, runs, rows)
     for r in rows.values():
         if r["split"] == "held_out_seeds":
@@ -273,7 +265,7 @@ def main(argv=None) -> int:
                    "n_instances": len(generic), "generic_success": gs,
                    "generic_median_samples": gm, "learned_success": ls,
                    "learned_median_samples": lm, "generic_one_at_a_time": g1,
-                   "learned_one_at_a_time": l1, **bounds(generic, learned),
+                   "learned_one_at_a_time": l1, **against_generic(generic, learned),
                    "trained_on": trained_on,
                    "generic_runs": generic, "learned_runs": learned}
             rows[(mech, split)] = row

@@ -119,11 +119,18 @@ def fewer_at_least(baseline, runs) -> float | None:
     """How many times fewer samples ``runs`` need than ``baseline`` at least, instance by
     instance the same (the median over all instances, baseline's lower bound over runs' upper
     bound); None where runs' upper bound is unknown."""
-    if len(baseline) != len(runs):
-        raise ValueError(f"{len(baseline)} baseline runs against {len(runs)}")
-    lower, _ = median_bounds(baseline)
-    _, upper = median_bounds(runs)
-    return None if not upper else round(lower / upper, 2)
+    return against_generic(baseline, runs)["fewer_at_least"]
+
+
+def against_generic(generic, learned) -> dict:
+    """The comparison the benchmarks record, instance by instance the same: generic's median
+    over every instance at least, learned's at most, and :func:`fewer_at_least`."""
+    if len(generic) != len(learned):
+        raise ValueError(f"{len(generic)} baseline runs against {len(learned)}")
+    lower, _ = median_bounds(generic)
+    _, upper = median_bounds(learned)
+    return {"generic_median_at_least": lower, "learned_median_at_most": upper,
+            "fewer_at_least": None if not upper else round(lower / upper, 2)}
 
 
 def cost(runs, budget: int) -> tuple[int, float]:

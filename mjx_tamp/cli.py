@@ -170,7 +170,6 @@ def _cmd_probe(args: argparse.Namespace) -> int:
     return 0 if done else 1
 
 
-
 def add_batch_options(p: argparse.ArgumentParser) -> None:
     """``--first-batch`` and ``--survivors`` (:class:`PlannerConfig`'s ``first_batch`` and
     ``survivors``), the same in ``solve`` and the benchmarks."""
@@ -182,6 +181,7 @@ def add_batch_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--survivors", type=int, default=None, metavar="S",
                    help="samples that must pass an operator before the next one starts "
                         "(default: --particles // 4); fewer cost less with a precise sampler")
+
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mjx-tamp", description=__doc__.splitlines()[0])

@@ -65,7 +65,6 @@ def test_an_unsolved_instance_counts_as_the_whole_budget():
     assert evaluate.cost(runs, budget=2000) == (2, 2000.0)
 
 
-@pytest.mark.slow
 def test_the_median_over_every_instance_is_bounded_by_what_the_unsolved_spent():
     """Solved 10, 20, 30 and unsolved after 700 and 800: the middle one is 30 whether the
     unsolved would have needed just what they spent or never finished. Over the solved alone
@@ -84,6 +83,7 @@ def test_the_median_over_every_instance_is_bounded_by_what_the_unsolved_spent():
         evaluate.fewer_at_least(runs, learned[:4])
 
 
+@pytest.mark.slow
 def test_an_evaluation_is_written_beside_the_same_weights(tmp_path):
     """The shipped center_of_mass on one validation seed per object: every instance solved
     (its held-out record is 60 of 60), the report in the copy's meta.json, the weights and the
