@@ -42,7 +42,7 @@ from learn import features, training
 from learn import scorer as scorer_lib
 from learn.features import FeatureSpec
 from mjx_tamp.errors import ConfigError, ParameterError
-from mjx_tamp.geometry import Pose, SurfaceCloud
+from mjx_tamp.geometry import Pose, SurfaceCloud, axis_angle_to_quat, quat_mul
 from mjx_tamp.samplers import bodies, checks, contact, grasp, placement
 from mjx_tamp.samplers.base import SamplerKind, Samples, check_count, check_states, role_body
 from mjx_tamp.sim.scene import GRIPPER, Scene
@@ -78,14 +78,37 @@ def _grasp_checks(tcp: Pose, surface: Array, self_points: Array, obj_pose: Pose,
     return Samples(params, ok)
 
 
-@functools.partial(jax.jit, static_argnames=("normal_z", "tol"))
+def _onto_rest(world: Pose, rests: Array, com: Array, up: Array) -> Pose:
+    """``world`` (n,) turned by the least rotation about the held object's centre of mass
+    ``com`` (object frame) that puts the nearest of its resting faces (``rests`` (R, 3), the
+    down direction of each in the object frame) flat on a support facing ``up`` (n, 3)."""
+    downs = jnp.einsum("nij,rj->nri", world.rotation(), rests)  # (n, R, 3)
+    best = jnp.argmax(jnp.einsum("nri,ni->nr", downs, -up), -1)
+    a = downs[jnp.arange(downs.shape[0]), best]
+    axis = jnp.cross(a, -up)
+    s, c = jnp.linalg.norm(axis, axis=-1), jnp.sum(a * -up, -1)
+    axis = jnp.where(s[:, None] > 1e-6, axis / jnp.maximum(s, 1e-6)[:, None],
+                     jnp.array([1.0, 0.0, 0.0]))
+    quat = quat_mul(axis_angle_to_quat(axis, jnp.arctan2(s, c)), world.quat)
+    turned = Pose(world.pos, quat)
+    return Pose(world.pos + world.apply(com) - turned.apply(com), quat)
+
+
+@functools.partial(jax.jit, static_argnames=("normal_z", "tol", "snap"))
 def _placement_checks(pose: Pose, held: SurfaceCloud, held_points: Array, support_planes: Array,
-                      support_pose: Pose, obstacles: bodies.Boxes, normal_z: float, tol: float
-                      ) -> Samples:
+                      support_pose: Pose, obstacles: bodies.Boxes, rests: Array, com: Array,
+                      normal_z: float, tol: float, snap: bool) -> Samples:
     def one(pose, sp, obs):
         n = pose.pos.shape[0]
         sp_n = Pose(jnp.broadcast_to(sp.pos, (n, 3)), jnp.broadcast_to(sp.quat, (n, 4)))
         world = sp_n @ pose
+        if snap:
+            # A drawn rotation between two of an object's resting faces (a plate's MDN mixes
+            # its two flat faces and every yaw) lands on an edge and falls off a small block.
+            centre = world.apply(com)[:, :2]
+            _, below, over = checks.support_top(checks.world_planes(support_planes, sp), centre)
+            up = jnp.where(over[:, None], below, jnp.array([0.0, 0.0, 1.0]))
+            world = _onto_rest(world, rests, com, up)
         # Lowered straight down, the held object first touches the support at the point with
         # the least height above the support's top beneath it; its lowest point overall may
         # hang beside the support (the corner of a sheet centred on a small block always did).
@@ -188,6 +211,7 @@ class LearnedSampler:
     normal_z: float = placement.PLACE_NORMAL_Z
     perp_tol: float = contact.PERP_TOL
     tol: float = placement.PENETRATION_TOL
+    snap_to_rest: bool = True
     trained_on: tuple[frozenset[str] | None, ...] = ()
     """Per argument of the step it samples for, the objects its training instances bound there
     (None: one object, not varied in training); see :func:`mjx_tamp.planner.untrained_steps`."""
@@ -254,7 +278,7 @@ class LearnedSampler:
             return decode_grasps(scene, names["object"], qpos, vec, self.grasp_config)
         if slot == "placement":
             return decode_placements(scene, names["object"], names["support"], qpos, vec,
-                                     self.normal_z, self.tol)
+                                     self.normal_z, self.tol, snap=self.snap_to_rest)
         return decode_contacts(scene, names["tool"], names["target"], names["support"], qpos,
                                vec, self.perp_tol, self.tol)
 
@@ -276,20 +300,24 @@ def decode_grasps(scene: Scene, obj: str, qpos: np.ndarray, vec: np.ndarray,
 
 def decode_placements(scene: Scene, held: str, support: str, qpos: np.ndarray, vec: np.ndarray,
                       normal_z: float = placement.PLACE_NORMAL_Z,
-                      tol: float = placement.PENETRATION_TOL, trim_faces: bool = True
-                      ) -> Samples:
-    """Placement vectors (B, n, 9) -> Samples(SurfaceParams (B, n), valid (B, n)).
+                      tol: float = placement.PENETRATION_TOL, trim_faces: bool = True,
+                      snap: bool = True) -> Samples:
+    """Placement vectors (B, n, 9) -> Samples(SurfaceParams (B, n), valid (B, n)); ``snap``
+    turns each onto the held object's nearest resting face first (:func:`_onto_rest`).
     ``trim_faces=False`` keeps the planes' padding (:func:`bodies.distinct_faces`), to
     measure it."""
     pos, quat = features.vector_to_pose(vec)
     held_cloud = bodies.body_cloud(scene, held)
+    held_shape = bodies.body_shape(scene, held)
     planes = bodies.hull_planes(bodies.body_shape(scene, support))
     return _placement_checks(Pose(_f32(pos), _f32(quat)), held_cloud,
                              bodies.cloud_subset(held_cloud, placement.CHECK_POINTS),
                              bodies.distinct_faces(planes) if trim_faces else planes,
                              bodies.body_poses(scene, support, qpos),
                              bodies.obstacle_boxes(scene, qpos, exclude=(held,)),
-                             float(normal_z), float(tol))
+                             _f32(bodies.rest_downs(held_shape)),
+                             _f32(held_shape.mass_properties[1]), float(normal_z), float(tol),
+                             bool(snap))
 
 
 def decode_contacts(scene: Scene, tool: str, target: str, support: str, qpos: np.ndarray,

@@ -442,3 +442,49 @@ def test_a_push_is_checked_for_a_grasp_by_the_next_steps_own_sampler():
     generic = planner._left_graspable(key, ("plate",), push, init, qpos, qvel)
     own = planner._left_graspable(key, ("plate",), push, init, qpos, qvel, nxt)
     assert own.sum() >= 15 and own.sum() > generic.sum(), (own.sum(), generic.sum())
+
+
+def test_an_object_rests_only_on_its_stable_faces():
+    """trimesh's stable poses of the hull about the centre of mass: a plate rests on its two
+    flat faces (its 16 rim facets are below REST_MIN_PROBABILITY), a cube on all six."""
+    plate = envs.make("center_of_mass", "plate", seed=0).scene.shape("plate")
+    downs = np.unique(np.round(bodies.rest_downs(plate), 3), axis=0)
+    np.testing.assert_allclose(np.abs(downs), [[0, 0, 1], [0, 0, 1]], atol=1e-3)
+    cube = envs.make("slope_blocker", "wooden_stick", seed=0).scene.shape("cube")
+    downs = np.unique(np.round(bodies.rest_downs(cube), 3), axis=0)
+    np.testing.assert_allclose(np.sort(np.abs(downs).sum(1)), np.ones(6), atol=1e-3)
+    assert bodies.rest_downs(plate).shape == (bodies.REST_FACES, 3)
+
+
+def test_a_placement_drawn_between_resting_faces_is_turned_onto_the_nearest():
+    """A plate drawn tilted over center_of_mass's block (a mixture fitted on its two flat
+    faces at every yaw puts mass between them) is turned about its centre of mass onto the
+    face nearest below, keeping its yaw and where its centre is over the block; left tilted,
+    its rim lands on the block's edge and it falls off."""
+    rng = np.random.default_rng(3)
+    n = 64
+    problem = envs.make("center_of_mass", "plate", seed=0)
+    scene, qpos = problem.scene, np.asarray(problem.state.qpos)[None]
+    yaw = rng.uniform(-np.pi, np.pi, n)
+    tilt = rng.uniform(0.2, 0.6, n) * rng.choice([-1, 1], n)  # 11-34 degrees either way
+    flip = rng.random(n) < 0.5
+    rot = (Rotation.from_euler("z", yaw[:, None])
+           * Rotation.from_euler("x", (tilt + np.pi * flip)[:, None]))
+    pos = np.concatenate([rng.uniform(-0.01, 0.01, (n, 2)), np.full((n, 1), 0.1)], -1)
+    vec = features.pose_to_vector(pos, rot.as_quat()[:, [3, 0, 1, 2]])[None]
+    snapped = decode_placements(scene, "plate", "block", qpos, vec)
+    assert np.asarray(snapped.valid).all()
+    quat = np.asarray(snapped.params.pose.quat)[0]
+    up = Rotation.from_quat(quat[:, [1, 2, 3, 0]]).apply([0.0, 0.0, 1.0])
+    np.testing.assert_allclose(up[:, 2], np.where(flip, -1.0, 1.0), atol=1e-4)
+    # the least rotation: the plate's x axis, the tilt's axis, keeps its heading
+    x_after = Rotation.from_quat(quat[:, [1, 2, 3, 0]]).apply([1.0, 0.0, 0.0])
+    np.testing.assert_allclose(x_after, rot.apply([1.0, 0.0, 0.0]), atol=1e-4)
+    com = scene.shape("plate").mass_properties[1]
+    centre = np.asarray(snapped.params.pose.pos)[0] + Rotation.from_quat(
+        quat[:, [1, 2, 3, 0]]).apply(com)
+    np.testing.assert_allclose(centre[:, :2], pos[:, :2] + rot.apply(com)[:, :2], atol=1e-4)
+    raw = decode_placements(scene, "plate", "block", qpos, vec, snap=False)
+    raw_quat = np.asarray(raw.params.pose.quat)[0]
+    np.testing.assert_allclose(same_rotation(raw_quat, rot.as_quat()[:, [3, 0, 1, 2]]), 1.0,
+                               atol=1e-4)

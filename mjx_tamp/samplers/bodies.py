@@ -15,6 +15,7 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+import trimesh
 
 from mjx_tamp.errors import UnknownNameError
 from mjx_tamp.geometry import GeomKind, Pose, Shape, SurfaceCloud, box, quat_to_matrix
@@ -246,6 +247,28 @@ def shape_cloud(shape: Shape, n: int = CLOUD_POINTS, seed: int = 0) -> SurfaceCl
     m = cloud.size
     sel = np.random.default_rng(seed).choice(m, n, replace=m < n) if m != n else np.arange(n)
     return SurfaceCloud(cloud.points[sel], cloud.normals[sel])
+
+
+REST_MIN_PROBABILITY = 0.01
+"""A resting face counts when at least this share of random drops ends on it (trimesh's
+quasi-static estimate): a plate's two faces get 47% each, each of its 16 rim facets 0.4%."""
+REST_FACES = 8
+"""Resting faces kept per shape (the likeliest), padded by repeating, so that shapes share
+compiled code."""
+
+
+@functools.lru_cache(maxsize=64)
+def rest_downs(shape: Shape) -> np.ndarray:
+    """(REST_FACES, 3): in ``shape``'s frame, the direction that points down when it rests on
+    a flat support on each face it can rest on (its convex hull's statically stable faces,
+    ``trimesh.poses.compute_stable_poses`` about its centre of mass)."""
+    hull = shape.mesh.convex_hull
+    transforms, prob = trimesh.poses.compute_stable_poses(hull,
+                                                          center_mass=shape.mass_properties[1])
+    order = np.argsort(-prob)
+    keep = [i for i in order if prob[i] >= REST_MIN_PROBABILITY][:REST_FACES] or list(order[:1])
+    downs = np.array([transforms[i][:3, :3].T @ np.array([0.0, 0.0, -1.0]) for i in keep])
+    return np.resize(downs, (REST_FACES, 3)).astype(np.float32)
 
 
 @functools.lru_cache(maxsize=64)
