@@ -36,7 +36,13 @@ from pathlib import Path
 import envs
 from envs.macros import reference_macro
 from learn import checkpoint, selfplay
-from learn.evaluate import against_generic, planner_config, solve_instances, summary
+from learn.evaluate import (
+    against_floor,
+    against_generic,
+    planner_config,
+    solve_instances,
+    summary,
+)
 from learn.train import LearnConfig, default_checkpoint, load_mechanism, train_mechanism
 from mjx_tamp.cli import add_batch_options
 from mjx_tamp.sim.cache import enable_compilation_cache
@@ -123,14 +129,18 @@ def plot_path(out: Path, mechanism: str) -> Path:
 
 def print_table(rows) -> None:
     print(f"\n{'mechanism':<15}{'split':<28}{'generic ok':>11}{'median':>8}{'1-at-a-time':>12}"
-          f"{'learned ok':>11}{'median':>8}{'1-at-a-time':>12}{'fewer >=':>9}")
+          f"{'learned ok':>11}{'median':>8}{'1-at-a-time':>12}{'fewer >=':>9}{'floor':>7}"
+          f"{'at floor':>9}")
     for r in rows:
         print(f"{r['mechanism']:<15}{r['split']:<28}{r['generic_success']:>11.2f}"
               f"{r['generic_median_samples'] or '-':>8}{r['generic_one_at_a_time'] or '-':>12}"
               f"{r['learned_success']:>11.2f}{r['learned_median_samples'] or '-':>8}"
-              f"{r['learned_one_at_a_time'] or '-':>12}{r.get('fewer_at_least') or '-':>9}")
+              f"{r['learned_one_at_a_time'] or '-':>12}{r.get('fewer_at_least') or '-':>9}"
+              f"{r.get('floor_samples') or '-':>7}{r.get('fewer_at_floor') or '-':>9}")
     print("fewer >=: generic's median over every instance (an unsolved one counted at the "
-          "samples it spent) over learned's (an unsolved one never finishing)")
+          "samples it spent) over learned's (an unsolved one never finishing)\n"
+          "floor: the samples a solve spends when every rollout succeeds; at floor: generic's "
+          "median over it, the most times fewer a sampler can show at these settings")
 
 
 def combine(paths: list[Path], out: Path) -> int:
@@ -140,8 +150,12 @@ def combine(paths: list[Path], out: Path) -> int:
         file_runs, file_rows = read_results(path)
         runs += file_runs
         rows.update(file_rows)
+    settings = {(r.get("particles"), r.get("first_batch"), r.get("survivors")) for r in runs}
     for r in rows.values():  # files written before the bounds were recorded get them too
         r.update(against_generic(r["generic_runs"], r["learned_runs"]))
+        if len(settings) == 1 and "floor_samples" not in r:  # one setting: the floor is known
+            r.update(against_floor(r["generic_runs"], len(reference_macro(r["mechanism"]).steps),
+                                   *next(iter(settings))))
     write_results(out, runs, rows)
     for r in rows.values():
         if r["split"] == "held_out_seeds":
@@ -266,6 +280,8 @@ def main(argv=None) -> int:
                    "generic_median_samples": gm, "learned_success": ls,
                    "learned_median_samples": lm, "generic_one_at_a_time": g1,
                    "learned_one_at_a_time": l1, **against_generic(generic, learned),
+                   **against_floor(generic, len(macro.steps), args.particles,
+                                   args.first_batch, args.survivors),
                    "trained_on": trained_on,
                    "generic_runs": generic, "learned_runs": learned}
             rows[(mech, split)] = row

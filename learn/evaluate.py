@@ -133,6 +133,36 @@ def against_generic(generic, learned) -> dict:
             "fewer_at_least": None if not upper else round(lower / upper, 2)}
 
 
+def floor_samples(steps: int, particles: int, first_batch: int | None = None,
+                  survivors: int | None = None) -> int:
+    """The samples a ``steps``-step solve spends when every round rolls out its full width
+    (:class:`PlannerConfig`: ``particles``, or ``first_batch`` doubling up to it) and every
+    rollout succeeds: each step but the last rolls rounds until ``survivors`` (default a
+    quarter of the particles) pass, the last one round. A precise sampler's median sits here,
+    so generic's median over it is the most times fewer any sampler can show at these
+    settings (a round with too few valid candidates rolls out fewer, so it is not a hard
+    bound)."""
+    if steps < 1 or particles < 1:
+        raise ValueError(f"steps and particles must be positive, got {steps}, {particles}")
+
+    def width(r: int) -> int:
+        return particles if first_batch is None else min(particles, first_batch << r)
+
+    need = survivors or max(1, particles // 4)
+    spent, r = 0, 0
+    while spent < need:
+        spent, r = spent + width(r), r + 1
+    return (steps - 1) * spent + width(0)
+
+
+def against_floor(generic, steps: int, particles: int, first_batch: int | None,
+                  survivors: int | None) -> dict:
+    """:func:`floor_samples` and generic's median over every instance (at least) over it."""
+    floor = floor_samples(steps, particles, first_batch, survivors)
+    lower, _ = median_bounds(generic)
+    return {"floor_samples": floor, "fewer_at_floor": round(lower / floor, 2)}
+
+
 def cost(runs, budget: int) -> tuple[int, float]:
     """(instances not solved, median samples with an unsolved instance counted as the whole
     budget): lower is better, in that order."""

@@ -83,6 +83,24 @@ def test_the_median_over_every_instance_is_bounded_by_what_the_unsolved_spent():
         evaluate.fewer_at_least(runs, learned[:4])
 
 
+def test_the_floor_is_what_a_solve_spends_when_every_rollout_succeeds():
+    """Measured medians of the learned center_of_mass (2 steps) sat at these: 16 at 8
+    particles (each step's first round of 8 holds the 2 survivors a step needs), 4 at a first
+    batch of 1 (rounds of 1 and 2 for the first step, 1 for the last), 2 at a first batch of 1
+    and 1 survivor. slope_blocker's 4 steps at a first batch of 2 and 2 survivors: 2 a step."""
+    assert evaluate.floor_samples(2, 8) == 16
+    assert evaluate.floor_samples(2, 8, first_batch=1) == 4
+    assert evaluate.floor_samples(2, 8, first_batch=1, survivors=1) == 2
+    assert evaluate.floor_samples(4, 8, first_batch=2, survivors=2) == 8
+    assert evaluate.floor_samples(3, 32, first_batch=2) == 2 * (2 + 4 + 8) + 2  # 8 survivors
+    assert evaluate.floor_samples(1, 8) == 8
+    generic = [{"success": s, "samples": n} for s, n in ((True, 20), (True, 40), (False, 90))]
+    assert evaluate.against_floor(generic, 2, 8, None, None) == {"floor_samples": 16,
+                                                                  "fewer_at_floor": 2.5}
+    with pytest.raises(ValueError, match="positive"):
+        evaluate.floor_samples(0, 8)
+
+
 @pytest.mark.slow
 def test_an_evaluation_is_written_beside_the_same_weights(tmp_path):
     """The shipped center_of_mass on one validation seed per object: every instance solved
