@@ -7,9 +7,11 @@ object the shipped checkpoint was not trained on, such as every hook tool but th
 evaluated with the shipped checkpoint, without retraining).
 Writes ``benchmarks/results/learned_vs_generic.json`` (after every split, so an interrupted run
 keeps what it measured), prints a table, and draws the per-sampler breakdown (like the seed's
-Fig. 9) to ``learned_vs_generic_<mechanism>.png``. Besides samples to the first solution (which
-cannot fall below particles x steps), each row has the rollouts per solution a one-at-a-time
-search would need, from the per-step yields (:func:`one_at_a_time`).
+Fig. 9) to ``learned_vs_generic_<mechanism>.png``. Besides samples to the first solution, each
+row has the rollouts per solution a one-at-a-time search would need, from the per-step yields
+(:func:`one_at_a_time`), and the floor a precise sampler's median sits at
+(:func:`learn.evaluate.floor_samples`, about particles x steps), with generic's median over it:
+the most times fewer any sampler can show at the run's settings.
 
     python benchmarks/learned_vs_generic.py --mechanisms hook --seeds 20
     python benchmarks/learned_vs_generic.py --mechanisms poke --append   # add rows to the file
