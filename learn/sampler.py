@@ -8,8 +8,9 @@ cheap checks (:mod:`mjx_tamp.samplers.checks`):
   stop on the object (:func:`checks.closing_width`), p1/p2 the finger contacts on the closing
   line (n1 = the TCP's y axis, n2 = -n1). Valid: the object lies between the fingers, the width
   is within the gripper's range, and :func:`checks.grasp_clear` (G's clearance and self tests).
-- PLACEMENT -> :class:`SurfaceParams`: the drawn pose in the support frame, lowered (or
-  raised) along the world z until it rests on the support: p1 (n1) is the held object's
+- PLACEMENT -> :class:`SurfaceParams`: the drawn pose in the support frame, turned about the
+  held object's centre of mass onto its nearest resting face (:func:`_onto_rest`), then
+  lowered (or raised) along the world z until it rests on the support: p1 (n1) is the held object's
   surface point with the least height above the top of the support's convex pieces beneath
   it, p2 (n2) that top point and its face normal. Valid: some surface point lies over the
   support, that face looks up (n2w . z > PLACE_NORMAL_Z), and :func:`checks.points_clear`
