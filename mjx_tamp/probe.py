@@ -204,8 +204,10 @@ def probe_steps(planner: Planner, init: State, steps: Sequence[GroundOp], seed: 
 def render_probe(planner: Planner, step: StepProbe, path: str | Path, show: int = 6,
                  frames: int = 6, size: tuple[int, int] = (240, 180)) -> Path | None:
     """A PNG with one row per rolled-out candidate of ``step`` (the first ``show``): ``frames``
-    frames of its rollout, re-simulated natively, from a camera on the step's object, labelled
-    with the outcome."""
+    frames of its rollout, re-simulated natively, labelled with the outcome. The camera looks
+    at the middle of where the step's object went in the shown rollouts, from far enough to
+    see all of it: from its start alone, a plate carried 45 cm to center_of_mass's block left
+    the picture."""
     from PIL import Image, ImageDraw, ImageFont
 
     from mjx_tamp.render import Renderer, save_png
@@ -214,15 +216,26 @@ def render_probe(planner: Planner, step: StepProbe, path: str | Path, show: int 
     if step.call is None or not step.outcomes:
         return None
     scene, call = planner.scene, step.call
-    look = scene.object_pose(np.asarray(call.start.qpos[0]), step.obj)[0]
+    shown = min(show, len(step.outcomes))
+    trajs = []
+    for i in range(shown):
+        start = State(np.asarray(call.start.qpos[i]), np.asarray(call.start.qvel[i]))
+        trajs.append(execute(scene, start, call.program[i], 1.0)[1])
+    where = np.concatenate([scene.object_pose(np.asarray(t.qpos)[np.linspace(
+        0, len(t) - 1, frames).astype(int)], step.obj)[0] for t in trajs])
+    where = where[np.isfinite(where).all(1)]  # a rollout that blew up shows as it can
+    if not len(where):
+        where = scene.object_pose(np.asarray(call.start.qpos[:1]), step.obj)[0]
+    lo, hi = where.min(0), where.max(0)
+    look = 0.5 * (lo + hi)
+    # 2 m at most: an object knocked off the table would otherwise shrink everything else
+    distance = float(np.clip(0.4 + 1.2 * np.linalg.norm(hi[:2] - lo[:2]), 0.8, 2.0))
     w, h = size
     font = ImageFont.load_default(size=14)
     rows = []
-    with Renderer(scene, w, h, lookat=tuple(float(x) for x in look), distance=0.8,
+    with Renderer(scene, w, h, lookat=tuple(float(x) for x in look), distance=distance,
                   azimuth=210.0, elevation=-35.0) as r:
-        for i in range(min(show, len(step.outcomes))):
-            start = State(np.asarray(call.start.qpos[i]), np.asarray(call.start.qvel[i]))
-            _, traj = execute(scene, start, call.program[i], 1.0)
+        for i, traj in enumerate(trajs):
             ks = np.linspace(0, len(traj) - 1, frames).astype(int)
             row = Image.fromarray(np.concatenate(
                 [r.frame(State(traj.qpos[k], traj.qvel[k])) for k in ks], 1))
