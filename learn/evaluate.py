@@ -144,15 +144,11 @@ def floor_samples(steps: int, particles: int, first_batch: int | None = None,
     bound)."""
     if steps < 1 or particles < 1:
         raise ValueError(f"steps and particles must be positive, got {steps}, {particles}")
-
-    def width(r: int) -> int:
-        return particles if first_batch is None else min(particles, first_batch << r)
-
-    need = survivors or max(1, particles // 4)
+    cfg = PlannerConfig(particles=particles, first_batch=first_batch, survivors=survivors)
     spent, r = 0, 0
-    while spent < need:
-        spent, r = spent + width(r), r + 1
-    return (steps - 1) * spent + width(0)
+    while spent < cfg.survivors_needed:
+        spent, r = spent + cfg.round_width(r), r + 1
+    return (steps - 1) * spent + cfg.round_width(0)
 
 
 def against_floor(generic, steps: int, particles: int, first_batch: int | None,

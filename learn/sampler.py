@@ -43,7 +43,7 @@ from learn import features, training
 from learn import scorer as scorer_lib
 from learn.features import FeatureSpec
 from mjx_tamp.errors import ConfigError, ParameterError
-from mjx_tamp.geometry import Pose, SurfaceCloud, axis_angle_to_quat, quat_mul
+from mjx_tamp.geometry import Pose, SurfaceCloud
 from mjx_tamp.samplers import bodies, checks, contact, grasp, placement
 from mjx_tamp.samplers.base import SamplerKind, Samples, check_count, check_states, role_body
 from mjx_tamp.sim.scene import GRIPPER, Scene
@@ -83,16 +83,12 @@ def _onto_rest(world: Pose, rests: Array, com: Array, up: Array) -> Pose:
     """``world`` (n,) turned by the least rotation about the held object's centre of mass
     ``com`` (object frame) that puts the nearest of its resting faces (``rests`` (R, 3), the
     down direction of each in the object frame) flat on a support facing ``up`` (n, 3)."""
-    downs = jnp.einsum("nij,rj->nri", world.rotation(), rests)  # (n, R, 3)
+    rot = world.rotation()
+    downs = jnp.einsum("nij,rj->nri", rot, rests)  # (n, R, 3)
     best = jnp.argmax(jnp.einsum("nri,ni->nr", downs, -up), -1)
-    a = downs[jnp.arange(downs.shape[0]), best]
-    axis = jnp.cross(a, -up)
-    s, c = jnp.linalg.norm(axis, axis=-1), jnp.sum(a * -up, -1)
-    axis = jnp.where(s[:, None] > 1e-6, axis / jnp.maximum(s, 1e-6)[:, None],
-                     jnp.array([1.0, 0.0, 0.0]))
-    quat = quat_mul(axis_angle_to_quat(axis, jnp.arctan2(s, c)), world.quat)
-    turned = Pose(world.pos, quat)
-    return Pose(world.pos + world.apply(com) - turned.apply(com), quat)
+    turn = bodies.align_rotation(downs[jnp.arange(downs.shape[0]), best], -up)
+    turned = Pose.from_rotation_translation(turn @ rot, world.pos)
+    return Pose(world.pos + world.apply(com) - turned.apply(com), turned.quat)
 
 
 @functools.partial(jax.jit, static_argnames=("normal_z", "tol", "snap"))
@@ -103,11 +99,12 @@ def _placement_checks(pose: Pose, held: SurfaceCloud, held_points: Array, suppor
         n = pose.pos.shape[0]
         sp_n = Pose(jnp.broadcast_to(sp.pos, (n, 3)), jnp.broadcast_to(sp.quat, (n, 4)))
         world = sp_n @ pose
+        planes = checks.world_planes(support_planes, sp)
         if snap:
             # A drawn rotation between two of an object's resting faces (a plate's MDN mixes
             # its two flat faces and every yaw) lands on an edge and falls off a small block.
             centre = world.apply(com)[:, :2]
-            _, below, over = checks.support_top(checks.world_planes(support_planes, sp), centre)
+            _, below, over = checks.support_top(planes, centre)
             up = jnp.where(over[:, None], below, jnp.array([0.0, 0.0, 1.0]))
             world = _onto_rest(world, rests, com, up)
         # Lowered straight down, the held object first touches the support at the point with
@@ -115,8 +112,7 @@ def _placement_checks(pose: Pose, held: SurfaceCloud, held_points: Array, suppor
         # hang beside the support (the corner of a sheet centred on a small block always did).
         pts = checks.posed_points(world, held.points)  # (n, S, 3)
         s = pts.shape[1]
-        top, normals, over = checks.support_top(checks.world_planes(support_planes, sp),
-                                                pts[..., :2].reshape(-1, 2))
+        top, normals, over = checks.support_top(planes, pts[..., :2].reshape(-1, 2))
         top, over = top.reshape(n, s), over.reshape(n, s)
         low = jnp.argmin(jnp.where(over, pts[..., 2] - top, jnp.inf), -1)  # (n,)
         row = jnp.arange(n)

@@ -130,6 +130,16 @@ class PlannerConfig:
         if not self.time_limit_s > 0:
             raise ConfigError(f"time_limit_s must be positive, got {self.time_limit_s}")
 
+    def round_width(self, r: int) -> int:
+        """The most candidates an operator's round ``r`` (from 0) rolls out."""
+        n = self.particles
+        return n if self.first_batch is None else min(n, self.first_batch << r)
+
+    @property
+    def survivors_needed(self) -> int:
+        """Samples that must pass an operator before its rounds stop."""
+        return self.survivors or max(1, self.particles // 4)
+
 
 @dataclasses.dataclass(frozen=True)
 class StepPlan:
@@ -657,7 +667,7 @@ class Planner:
                 ts = time.perf_counter()
                 pick = np.flatnonzero(ready)
                 batch = pick[np.resize(np.arange(len(pick)), n)]
-                width = n if cfg.first_batch is None else min(n, cfg.first_batch << r)
+                width = cfg.round_width(r)
                 prop = self.proposer.propose(sub, op, states[batch], {slot: sampler}, counter,
                                              min(width, cfg.budget - rolled))
                 st.propose_s += time.perf_counter() - ts
@@ -702,7 +712,7 @@ class Planner:
                                     int(ids[i])))
                 if last and records and not cfg.collect_all:
                     break
-                if len(records) >= (cfg.survivors or max(1, n // 4)):
+                if len(records) >= cfg.survivors_needed:
                     break
             st.survived = len(records)
             if progress:

@@ -216,13 +216,13 @@ def render_probe(planner: Planner, step: StepProbe, path: str | Path, show: int 
     if step.call is None or not step.outcomes:
         return None
     scene, call = planner.scene, step.call
-    shown = min(show, len(step.outcomes))
-    trajs = []
-    for i in range(shown):
+    filmed = []  # per shown rollout: its frames' states (frames, nq), (frames, nv)
+    for i in range(min(show, len(step.outcomes))):
         start = State(np.asarray(call.start.qpos[i]), np.asarray(call.start.qvel[i]))
-        trajs.append(execute(scene, start, call.program[i], 1.0)[1])
-    where = np.concatenate([scene.object_pose(np.asarray(t.qpos)[np.linspace(
-        0, len(t) - 1, frames).astype(int)], step.obj)[0] for t in trajs])
+        _, traj = execute(scene, start, call.program[i], 1.0)
+        ks = np.linspace(0, len(traj) - 1, frames).astype(int)
+        filmed.append((np.asarray(traj.qpos)[ks], np.asarray(traj.qvel)[ks]))
+    where = np.concatenate([scene.object_pose(q, step.obj)[0] for q, _ in filmed])
     where = where[np.isfinite(where).all(1)]  # a rollout that blew up shows as it can
     if not len(where):
         where = scene.object_pose(np.asarray(call.start.qpos[:1]), step.obj)[0]
@@ -235,10 +235,9 @@ def render_probe(planner: Planner, step: StepProbe, path: str | Path, show: int 
     rows = []
     with Renderer(scene, w, h, lookat=tuple(float(x) for x in look), distance=distance,
                   azimuth=210.0, elevation=-35.0) as r:
-        for i, traj in enumerate(trajs):
-            ks = np.linspace(0, len(traj) - 1, frames).astype(int)
+        for i, (qpos, qvel) in enumerate(filmed):
             row = Image.fromarray(np.concatenate(
-                [r.frame(State(traj.qpos[k], traj.qvel[k])) for k in ks], 1))
+                [r.frame(State(q, v)) for q, v in zip(qpos, qvel, strict=True)], 1))
             draw = ImageDraw.Draw(row)
             label = f"#{i}: {step.outcomes[i]} ({step.obj} moved {100 * step.moved_m[i]:.1f} cm)"
             draw.rectangle(draw.textbbox((6, 4), label, font=font), fill="white")
