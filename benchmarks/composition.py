@@ -14,10 +14,10 @@ row), prints a table, and renders one solved plan per task as
     python benchmarks/composition.py --recount --out F   # F's comparisons again, from its runs
 
 A learned row is compared with the generic row of its task that was searched the same way
-(particles, first batch, survivors), on the seeds both ran, by the medians over every seed with
-the unsolved ones included: an unsolved generic seed counts at the samples it had spent, a
-lower bound on what it needed, and an unsolved learned seed as never finishing. The ratio is so
-a lower bound on how many times fewer samples the learned samplers need.
+(particles, first batch, survivors, backtracks), on the seeds both ran, by the medians over
+every seed with the unsolved ones included: an unsolved generic seed counts at the samples it
+had spent, a lower bound on what it needed, and an unsolved learned seed as never finishing.
+The ratio is so a lower bound on how many times fewer samples the learned samplers need.
 """
 
 from __future__ import annotations
@@ -82,7 +82,8 @@ def settings(row: dict) -> tuple:
     """What a row's search depended on besides its budget and time limit (which only cut
     a run short: its samples stay a lower bound)."""
     run = row["run"]
-    return run.get("particles", 32), run.get("first_batch"), run.get("survivors")
+    return (run.get("particles", 32), run.get("first_batch"), run.get("survivors"),
+            run.get("backtracks", 0))
 
 
 def add_vs_generic(rows: list[dict]) -> None:
@@ -144,7 +145,8 @@ def main(argv=None) -> int:
     enable_compilation_cache()
     cfg = PlannerConfig(particles=args.particles, candidates=8, rounds=6, budget=args.budget,
                         backend="mujoco", time_limit_s=args.time_limit,
-                        first_batch=args.first_batch, survivors=args.survivors)
+                        first_batch=args.first_batch, survivors=args.survivors,
+                        backtracks=args.backtracks)
     header = {"machine": platform.platform(), "date": time.strftime("%Y-%m-%d"),
               "config": {k: v for k, v in vars(cfg).items() if k != "motion"},
               "note": "the config of the last run; each row's 'run' has its own settings",
@@ -157,7 +159,7 @@ def main(argv=None) -> int:
     run_info = {"date": header["date"], "budget": args.budget, "time_limit_s": args.time_limit,
                 "seeds": args.seeds, "first_seed": args.first_seed,
                 "particles": args.particles, "first_batch": args.first_batch,
-                "survivors": args.survivors}
+                "survivors": args.survivors, "backtracks": args.backtracks}
     old = []
     if out.exists():
         data = json.loads(out.read_text())
@@ -178,12 +180,11 @@ def main(argv=None) -> int:
     rows = [r for r in old if (r["task"], r["mode"]) not in rerun]
     earlier = {(r["task"], r["mode"]): r for r in old} if args.extend else {}
     for (task, mode), was in earlier.items():
-        have = (was["run"].get("particles", 32), was["run"].get("first_batch"),
-                was["run"].get("survivors"))
-        want = (args.particles, args.first_batch, args.survivors)
+        have = settings(was)
+        want = (args.particles, args.first_batch, args.survivors, args.backtracks)
         if (task, mode) in rerun and have != want:
             p.error(f"--extend: the {task} {mode} row was measured with (particles, first "
-                    f"batch, survivors) {have}, not {want}")
+                    f"batch, survivors, backtracks) {have}, not {want}")
     for task in args.tasks:
         gif_done = args.no_gif
         for mode in args.modes:

@@ -98,15 +98,17 @@ def read_results(path: Path) -> tuple[list[dict], dict[tuple[str, str], dict]]:
 
 def stored_generic(path: Path, args) -> dict:
     """The rows of result file ``path``, refused unless every run that wrote it used this
-    run's budget, particles, first batch, survivors and time limit."""
+    run's budget, particles, first batch, survivors, backtracks and time limit."""
     runs, rows = read_results(path)
-    want = (args.budget, args.particles, args.first_batch, args.survivors, args.time_limit)
+    want = (args.budget, args.particles, args.first_batch, args.survivors, args.backtracks,
+            args.time_limit)
     for r in runs:
         have = (r.get("budget"), r.get("particles"), r.get("first_batch"), r.get("survivors"),
-                r.get("time_limit_s"))
+                r.get("backtracks", 0), r.get("time_limit_s"))
         if have != want:
             raise SystemExit(f"learned_vs_generic: {path} was measured with (budget, particles, "
-                             f"first batch, survivors, time limit) {have}, not {want}")
+                             f"first batch, survivors, backtracks, time limit) {have}, not "
+                             f"{want}")
     return rows
 
 
@@ -216,12 +218,12 @@ def main(argv=None) -> int:
         return combine(args.combine, args.out)
     enable_compilation_cache()
     cfg = planner_config(args.budget, args.particles, args.time_limit, args.first_batch,
-                         args.survivors)
+                         args.survivors, args.backtracks)
     seeds = list(range(HELD_OUT_SEEDS, HELD_OUT_SEEDS + args.seeds))
     argv = sys.argv[1:] if argv is None else list(argv)
     header = {"machine": platform.platform(), "date": time.strftime("%Y-%m-%d"),
               "seeds": seeds, "particles": args.particles, "first_batch": args.first_batch,
-              "survivors": args.survivors,
+              "survivors": args.survivors, "backtracks": args.backtracks,
               "temperature": args.temperature, "scorers": not args.no_scorers,
               "budget": args.budget,
               "time_limit_s": args.time_limit,

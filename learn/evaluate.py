@@ -41,13 +41,13 @@ def _print(msg: str) -> None:
 
 
 def planner_config(budget: int = 2000, particles: int = 8, time_limit_s: float = 150.0,
-                   first_batch: int | None = None, survivors: int | None = None
-                   ) -> PlannerConfig:
+                   first_batch: int | None = None, survivors: int | None = None,
+                   backtracks: int = 0) -> PlannerConfig:
     """The settings evaluations plan with: the macro's skeleton alone, native rollouts."""
     return PlannerConfig(particles=particles, candidates=8, rounds=6, budget=budget,
                          backend="mujoco", max_skeletons=1, grow_skeletons=False,
                          time_limit_s=time_limit_s, first_batch=first_batch,
-                         survivors=survivors)
+                         survivors=survivors, backtracks=backtracks)
 
 
 def solve_instances(mechanism: str, objects, seeds, cfg: PlannerConfig, macro: Macro,

@@ -86,7 +86,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     config = PlannerConfig(particles=args.particles, budget=args.budget, backend=args.backend,
                            seed=args.seed, rounds=args.rounds,
                            max_skeleton_length=args.max_length, first_batch=args.first_batch,
-                           survivors=args.survivors)
+                           survivors=args.survivors, backtracks=args.backtracks)
     if args.sampler == "learned" and args.mode != "macro":
         raise MjxTampError("--sampler learned needs --mode macro: the learned samplers "
                            "belong to the mechanisms' macros")
@@ -171,8 +171,9 @@ def _cmd_probe(args: argparse.Namespace) -> int:
 
 
 def add_batch_options(p: argparse.ArgumentParser) -> None:
-    """``--first-batch`` and ``--survivors`` (:class:`PlannerConfig`'s ``first_batch`` and
-    ``survivors``), the same in ``solve`` and the benchmarks."""
+    """``--first-batch``, ``--survivors`` and ``--backtracks`` (:class:`PlannerConfig`'s
+    ``first_batch``, ``survivors`` and ``backtracks``), the same in ``solve`` and the
+    benchmarks."""
     p.add_argument("--first-batch", type=int, default=None, metavar="K",
                    help="roll out K candidates in each operator's first round and twice as "
                         "many in each later one, up to --particles (fewer samples with a "
@@ -181,6 +182,10 @@ def add_batch_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--survivors", type=int, default=None, metavar="S",
                    help="samples that must pass an operator before the next one starts "
                         "(default: --particles // 4); fewer cost less with a precise sampler")
+    p.add_argument("--backtracks", type=int, default=0, metavar="B",
+                   help="where an operator passes nothing from its start states, draw the "
+                        "operators before it again, up to B times a try, instead of giving "
+                        "the try up (default 0)")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -94,7 +94,12 @@ class PlannerConfig:
     step where a full batch would have held a success many times over (unset, every round
     rolls out up to N). An operator's rounds stop once ``survivors`` samples pass it (default
     N // 4): the next operator starts from that many distinct states, so fewer cost fewer
-    rollouts where a sampler is precise and leave less to choose from where it is not."""
+    rollouts where a sampler is precise and leave less to choose from where it is not.
+    ``backtracks``: where an operator passes nothing from its start states, a try may draw
+    the operators before it again this many times (the first time the one before it, then
+    one more each time the same operator fails) instead of being given up: with few
+    survivors a step, one bad start state (a blocker placed where no cube can be set against
+    it) otherwise throws away every step of the try that came before."""
 
     particles: int = 64
     candidates: int = 8
@@ -112,6 +117,7 @@ class PlannerConfig:
     collect_all: bool = False  # self-play: keep rolling the last operator for more successes
     first_batch: int | None = None
     survivors: int | None = None
+    backtracks: int = 0
 
     def __post_init__(self):
         for f in ("particles", "candidates", "rounds", "budget", "max_skeleton_length",
@@ -125,6 +131,10 @@ class PlannerConfig:
                                   or not 1 <= v <= self.particles):
                 raise ConfigError(f"{f} must be unset or an integer in [1, particles="
                                   f"{self.particles}], got {v!r}")
+        if isinstance(self.backtracks, bool) or not isinstance(self.backtracks, int) \
+                or self.backtracks < 0:
+            raise ConfigError(f"backtracks must be a non-negative integer, got "
+                              f"{self.backtracks!r}")
         if not 0 <= self.generic_share <= 1:
             raise ConfigError(f"generic_share must be in [0, 1], got {self.generic_share}")
         if not self.time_limit_s > 0:
@@ -168,6 +178,7 @@ class OpStats:
     rolled_out: int = 0
     not_graspable: int = 0  # showed the effects but left the target with no valid grasp
     survived: int = 0
+    failed_runs: int = 0  # runs that passed nothing from their start states, then backtracked
     propose_s: float = 0.0
     rollout_s: float = 0.0
 
@@ -644,11 +655,18 @@ class Planner:
         atoms = [atoms0] * n
         rec_idx = np.full(n, -1)
         history: list[list[tuple[int, StepPlan]]] = []
-        for k, (op, names) in enumerate(steps):
+        # per step reached, the particles it starts from (kept for a backtrack to it)
+        starts: list[tuple[State, list, np.ndarray]] = []
+        fails, backtracks, k = [0] * len(steps), cfg.backtracks, 0
+        while k < len(steps):
+            op, names = steps[k]
+            if len(starts) == k:
+                starts.append((states, atoms, rec_idx))
             slot = slot_of(op)
             sname, sampler = self._samplers_for(names, slot)
-            st = OpStats(str(op), sname)
-            stats.append(st)
+            if k == len(stats):
+                stats.append(OpStats(str(op), sname))
+            st = stats[k]
             # planning-only atoms guide the skeleton search; here the step's own checks decide
             need = op.pre - planning_atoms(op.pre)
             ready = np.array([need <= symbolic_state(a) for a in atoms])
@@ -721,7 +739,20 @@ class Planner:
                          f"({st.drawn} drawn, {st.sampler_rejected} invalid, "
                          f"{st.ik_rejected} no IK, {st.path_rejected} path blocked{after})")
             if not records:
-                return None, rolled, None
+                if k == 0 or backtracks == 0:
+                    return None, rolled, None
+                # its start states may be what failed it: draw the steps before it again, one
+                # more of them each time this step fails
+                st.failed_runs += 1
+                fails[k] += 1
+                backtracks -= 1
+                back = k - min(k, fails[k])
+                if progress:
+                    progress(f"  back to {steps[back][0]} ({backtracks} backtracks left)")
+                del history[back:], starts[back + 1:]
+                states, atoms, rec_idx = starts[back]
+                k = back
+                continue
             history.append(records)
             if last:
                 steps_, end = self._extract(history, 0, surv_states[0])
@@ -736,6 +767,7 @@ class Planner:
                            np.stack([surv_states[c][1] for c in choice]))
             atoms = [surv_atoms[c] for c in choice]
             rec_idx = choice
+            k += 1
         return None, rolled, None
 
     def _left_graspable(self, key, objects: tuple[str, ...], op: GroundOp, init: State, qpos,

@@ -107,6 +107,51 @@ def test_a_skeletons_search_does_not_depend_on_samples_spent_before_it():
     assert runs[0].accounting[0][0].survived > 1  # so the resampling had a choice to make
 
 
+@dataclasses.dataclass
+class RefusesFirstCalls:
+    """A sampler whose first ``refuse`` calls give no valid candidate (a step that passes
+    nothing from its first start states), and then the wrapped sampler's."""
+
+    inner: object
+    refuse: int
+    calls: int = 0
+    name: str = "refuses-first-calls"
+
+    def __call__(self, key, scene, roles, states):
+        self.calls += 1
+        out = self.inner(key, scene, roles, states)
+        return out if self.calls > self.refuse else out._replace(
+            valid=jax.numpy.zeros_like(out.valid))
+
+
+def test_a_step_that_passes_nothing_draws_the_step_before_it_again():
+    from mjx_tamp.samplers import ContactSampler, GraspSampler, PlacementSampler
+    from mjx_tamp.symbolic import SlotKind
+
+    problem = envs.make("center_of_mass", None, 0)
+    macro = reference_macro("center_of_mass")
+    op = ground_op(macro.to_schema(basis_schemas()), (problem.roles["object"],
+                                                      problem.roles["block"]))
+    results = {}
+    for backtracks in (0, 1):
+        cfg = dataclasses.replace(CONFIG, particles=8, rounds=3, first_batch=2, survivors=1,
+                                  backtracks=backtracks)
+        place = RefusesFirstCalls(PlacementSampler(n=8), refuse=cfg.rounds)
+        generic = {SlotKind.GRASP: GraspSampler(n=8), SlotKind.PLACEMENT: place,
+                   SlotKind.CONTACT: ContactSampler(n=8)}
+        planner = Planner(problem.scene, cfg, {"generic": generic})
+        results[backtracks] = planner.solve_skeleton(problem.state, problem.goal, [op], [macro])
+    assert not results[0].success  # the try ends where the placement passed nothing
+    result = results[1]
+    assert result.success, result.message
+    grasp, placement = result.accounting[0]
+    assert placement.failed_runs == 1 and placement.rounds > 3  # 3 refused, then passed
+    assert grasp.failed_runs == 0 and grasp.rounds >= 2  # drawn again after the failure
+    assert replay_plan(problem.scene, problem.state, result.steps).reaches(problem.goal)
+    with pytest.raises(ConfigError, match="backtracks"):
+        PlannerConfig(backtracks=-1)
+
+
 def _try(*survived):
     return [OpStats(f"step{k}", "generic", survived=n) for k, n in enumerate(survived)]
 
