@@ -178,6 +178,7 @@ class OpStats:
     rolled_out: int = 0
     not_graspable: int = 0  # showed the effects but left the target with no valid grasp
     survived: int = 0
+    runs: int = 1  # more where a backtrack drew it again; the counts are over all its runs
     failed_runs: int = 0  # runs that passed nothing from their start states, then backtracked
     propose_s: float = 0.0
     rollout_s: float = 0.0
@@ -666,6 +667,8 @@ class Planner:
             sname, sampler = self._samplers_for(names, slot)
             if k == len(stats):
                 stats.append(OpStats(str(op), sname))
+            else:
+                stats[k].runs += 1
             st = stats[k]
             # planning-only atoms guide the skeleton search; here the step's own checks decide
             need = op.pre - planning_atoms(op.pre)
@@ -735,7 +738,8 @@ class Planner:
             st.survived = len(records)
             if progress:
                 after = f", {st.not_graspable} left it ungraspable" if st.not_graspable else ""
-                progress(f"  {op}: {st.survived} survived of {st.rolled_out} rolled out "
+                again = f" (run {st.runs}; rolled out, drawn: all runs)" if st.runs > 1 else ""
+                progress(f"  {op}{again}: {st.survived} survived of {st.rolled_out} rolled out "
                          f"({st.drawn} drawn, {st.sampler_rejected} invalid, "
                          f"{st.ik_rejected} no IK, {st.path_rejected} path blocked{after})")
             if not records:

@@ -146,7 +146,8 @@ def test_a_step_that_passes_nothing_draws_the_step_before_it_again():
     assert result.success, result.message
     grasp, placement = result.accounting[0]
     assert placement.failed_runs == 1 and placement.rounds > 3  # 3 refused, then passed
-    assert grasp.failed_runs == 0 and grasp.rounds >= 2  # drawn again after the failure
+    assert placement.runs == 2 and grasp.runs == 2 and grasp.failed_runs == 0
+    assert grasp.rounds >= 2  # drawn again after the failure
     assert replay_plan(problem.scene, problem.state, result.steps).reaches(problem.goal)
     with pytest.raises(ConfigError, match="backtracks"):
         PlannerConfig(backtracks=-1)
