@@ -43,9 +43,11 @@ MODES = ("basis", "generic", "learned")
 BASIS_LENGTH = 7  # the longest composition, in basis steps (poke_slope_blocker)
 
 
-def run(problem, mode: str, cfg: PlannerConfig) -> tuple[dict, object]:
+def run(problem, mode: str, cfg: PlannerConfig, checkpoints: dict[str, str] | None = None
+        ) -> tuple[dict, object]:
     macros, samplers = ([], {}) if mode == "basis" else mechanism_macros(
-        problem.env, learned=mode == "learned", candidates=cfg.candidates)
+        problem.env, learned=mode == "learned", candidates=cfg.candidates,
+        checkpoints=checkpoints)
     if mode == "basis":
         cfg = dataclasses.replace(cfg, max_skeleton_length=BASIS_LENGTH)
     t0 = time.perf_counter()
@@ -132,6 +134,9 @@ def main(argv=None) -> int:
     p.add_argument("--time-limit", type=float, default=1200.0, help="seconds per solve")
     p.add_argument("--particles", type=int, default=32)
     add_batch_options(p)
+    p.add_argument("--checkpoint", action="append", default=[], metavar="MECHANISM=DIR",
+                   help="learned mode: this checkpoint for a mechanism instead of the shipped "
+                        "one (repeatable)")
     p.add_argument("--no-gif", action="store_true")
     p.add_argument("--recount", action="store_true",
                    help="run nothing: compare the --out file's stored rows again (learned "
@@ -142,6 +147,13 @@ def main(argv=None) -> int:
     if args.seeds < 1 or args.first_seed < 0:
         p.error(f"--seeds must be positive and --first-seed not negative, got {args.seeds} "
                 f"and {args.first_seed}")
+    checkpoints = {}
+    for item in args.checkpoint:
+        mech, sep, path = item.partition("=")
+        if not sep or mech not in envs.ALL or not Path(path).is_dir():
+            p.error(f"--checkpoint wants MECHANISM=DIR with a mechanism of {envs.ALL} and a "
+                    f"checkpoint directory, got {item!r}")
+        checkpoints[mech] = path
     enable_compilation_cache()
     cfg = PlannerConfig(particles=args.particles, candidates=8, rounds=6, budget=args.budget,
                         backend="mujoco", time_limit_s=args.time_limit,
@@ -159,7 +171,8 @@ def main(argv=None) -> int:
     run_info = {"date": header["date"], "budget": args.budget, "time_limit_s": args.time_limit,
                 "seeds": args.seeds, "first_seed": args.first_seed,
                 "particles": args.particles, "first_batch": args.first_batch,
-                "survivors": args.survivors, "backtracks": args.backtracks}
+                "survivors": args.survivors, "backtracks": args.backtracks,
+                **({"checkpoints": checkpoints} if checkpoints else {})}
     old = []
     if out.exists():
         data = json.loads(out.read_text())
@@ -191,7 +204,7 @@ def main(argv=None) -> int:
             runs = []
             for seed in seeds:
                 problem = envs.make(task, None, seed)
-                row, replay = run(problem, mode, dataclasses.replace(cfg, seed=seed))
+                row, replay = run(problem, mode, dataclasses.replace(cfg, seed=seed), checkpoints)
                 runs.append(row)
                 print(json.dumps({"task": task, "mode": mode, **row}), flush=True)
                 if row["success"] and not gif_done:

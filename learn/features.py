@@ -11,6 +11,9 @@ Per slot (roles as the planner binds them):
 - GRASP (object): shape(object), xyz_yaw(object in the robot base frame)            C = 24
 - PLACEMENT (object, support): shape(object), shape(support), xyz_yaw(support in base),
   rel(object in support), rel(TCP in object: the current grasp)                     C = 58
+  (from version 3 without rel(object in support): where the held object is now says little
+  about where it should go, and a composite task brings it from elsewhere than training did,
+  so that it came to 130-200 deviations from slope_blocker's training data)          C = 49
 - CONTACT (tool, target, support): shape(tool), shape(target), shape(support),
   xyz_yaw(target in base), xyz_yaw(target in support), rel(target in tool),
   rel(TCP in tool; the identity for the gripper)                                    C = 82
@@ -41,8 +44,8 @@ from mjx_tamp.samplers import bodies
 from mjx_tamp.sim.scene import GRIPPER, Scene
 
 SPEC_NAME = "shape-pose"
-SPEC_VERSION = 2
-READ_VERSIONS = (1, 2)
+SPEC_VERSION = 3
+READ_VERSIONS = (1, 2, 3)
 SHAPE_DIM = 16
 POSE_DIM = 8
 REL_DIM = 9
@@ -71,7 +74,7 @@ class FeatureSpec:
 
     def to_dict(self) -> dict:
         return {"name": self.name, "version": self.version, "cloud_points": self.cloud_points,
-                "context_dim": {s: context_dim(s) for s in SLOTS},
+                "context_dim": {s: context_dim(s, self.version) for s in SLOTS},
                 "param_dim": {s: param_dim(s, self.version) for s in SLOTS}}
 
     @staticmethod
@@ -96,10 +99,10 @@ def slot_name(kind) -> str:
     return value
 
 
-def context_dim(kind) -> int:
+def context_dim(kind, version: int = SPEC_VERSION) -> int:
     k = slot_name(kind)
     return {"grasp": SHAPE_DIM + POSE_DIM,
-            "placement": 2 * SHAPE_DIM + POSE_DIM + 2 * REL_DIM,
+            "placement": 2 * SHAPE_DIM + POSE_DIM + (1 + (version < 3)) * REL_DIM,
             "contact": 3 * SHAPE_DIM + 2 * POSE_DIM + 2 * REL_DIM}[k]
 
 
@@ -229,9 +232,11 @@ def context(kind, scene: Scene, names: Mapping[str, str], qpos: np.ndarray,
     if k == "grasp":
         parts = shapes + [in_base(names["object"])]
     elif k == "placement":
-        pos, rot = rel(names["support"], names["object"])
-        parts = shapes + [in_base(names["support"]), np.concatenate([pos, rot_to_6d(rot)], -1),
-                          _tcp_in(scene, names["object"], qpos)]
+        parts = shapes + [in_base(names["support"])]
+        if spec.version < 3:
+            pos, rot = rel(names["support"], names["object"])
+            parts.append(np.concatenate([pos, rot_to_6d(rot)], -1))
+        parts.append(_tcp_in(scene, names["object"], qpos))
     else:
         tool, target, support = names["tool"], names["target"], names["support"]
         s_pos, s_rot = rel(support, target)
@@ -239,7 +244,7 @@ def context(kind, scene: Scene, names: Mapping[str, str], qpos: np.ndarray,
         parts = shapes + [in_base(target), xyz_yaw(s_pos, s_rot),
                           np.concatenate([t_pos, rot_to_6d(t_rot)], -1), _tcp_in(scene, tool, qpos)]
     out = np.concatenate(parts, -1).astype(np.float32)
-    assert out.shape == (b, context_dim(k)), (out.shape, context_dim(k))
+    assert out.shape == (b, context_dim(k, spec.version)), (out.shape, k, spec.version)
     return out
 
 

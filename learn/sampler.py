@@ -224,7 +224,8 @@ class LearnedSampler:
                               f"{features.ROLES[slot]}, got {roles}")
         object.__setattr__(self, "roles", roles)
         cfg = self.fitted.config
-        c, p = features.context_dim(slot), features.param_dim(slot, self.spec.version)
+        c, p = (features.context_dim(slot, self.spec.version),
+                features.param_dim(slot, self.spec.version))
         if (cfg.context_dim, cfg.param_dim) != (c, p):
             raise ConfigError(f"the model maps context {cfg.context_dim} -> params "
                               f"{cfg.param_dim}; the {slot} slot of feature spec "

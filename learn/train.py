@@ -121,7 +121,7 @@ def _step_scorer(d: dict, use: np.ndarray, slot: str, version: int, train: Train
     if min(n, len(use) - n) < scorer.MIN_EACH:
         log(f"{prefix}no scorer: {n} of {len(use)} rows to fit on")
         return None
-    fs, why = gated_scorer(d, use, scorer.ScorerConfig(context_dim(slot),
+    fs, why = gated_scorer(d, use, scorer.ScorerConfig(context_dim(slot, version),
                                                        param_dim(slot, version)), train)
     metrics["scorer_val_auc"] = why["val_auc"]
     metrics["scorer_instance_auc"] = (None if np.isnan(why["instance_auc"])
@@ -147,7 +147,7 @@ def _fit_steps(mechanism: str, macro: Macro, data: dict, config: LearnConfig, sp
                 f"{int(win.sum())} winners; training on {n} {label}")
             if n >= 10:
                 slot = d["slot"]
-                cfg = mdn.MDNConfig(context_dim(slot), param_dim(slot, spec.version),
+                cfg = mdn.MDNConfig(context_dim(slot, spec.version), param_dim(slot, spec.version),
                                     config.components, config.hidden)
                 fitted = fit(d["ctx"][use], d["par"][use], cfg, config.train)
                 key = f"{k}:{slot}"

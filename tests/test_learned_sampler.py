@@ -98,8 +98,12 @@ def test_feature_spec_is_versioned():
     spec = FeatureSpec()
     d = spec.to_dict()
     assert FeatureSpec.from_dict(d) == spec
-    assert d["context_dim"] == {"grasp": 24, "placement": 58, "contact": 82}
+    assert d["context_dim"] == {"grasp": 24, "placement": 49, "contact": 82}
     assert d["param_dim"]["contact"] == 13
+    v2 = FeatureSpec(version=2).to_dict()  # a placement also saw the held object's pose
+    assert v2["context_dim"]["placement"] == 58 and FeatureSpec.from_dict(v2).version == 2
+    with pytest.raises(CheckpointError):
+        FeatureSpec.from_dict({**v2, "context_dim": d["context_dim"]})
     old = FeatureSpec(version=1).to_dict()  # the shipped checkpoints of session 22 and before
     assert old["param_dim"]["contact"] == 12 and FeatureSpec.from_dict(old).version == 1
     with pytest.raises(CheckpointError):
@@ -141,6 +145,11 @@ def test_features_are_deterministic_and_sized(hook):
         assert a.shape == (3, features.context_dim(kind)) and a.dtype == np.float32
         np.testing.assert_array_equal(a, b)
         assert np.all(np.isfinite(a))
+    # version 3's placement is version 2's without the held object's pose in the support
+    v2 = features.context("placement", scene, roles, states.qpos, FeatureSpec(version=2))
+    v3 = features.context("placement", scene, roles, states.qpos)
+    assert v2.shape == (3, 58)
+    np.testing.assert_array_equal(v3, np.concatenate([v2[:, :40], v2[:, 49:]], -1))
     # the gripper as the tool has its own shape row
     g = features.context("contact", scene, {**roles, "tool": "gripper"}, states.qpos)
     assert not np.allclose(g[:, :features.SHAPE_DIM], a[:, :features.SHAPE_DIM])
