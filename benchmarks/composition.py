@@ -43,11 +43,11 @@ MODES = ("basis", "generic", "learned")
 BASIS_LENGTH = 7  # the longest composition, in basis steps (poke_slope_blocker)
 
 
-def run(problem, mode: str, cfg: PlannerConfig, checkpoints: dict[str, str] | None = None
-        ) -> tuple[dict, object]:
+def run(problem, mode: str, cfg: PlannerConfig, checkpoints: dict[str, str] | None = None,
+        use_scorers: bool = True) -> tuple[dict, object]:
     macros, samplers = ([], {}) if mode == "basis" else mechanism_macros(
         problem.env, learned=mode == "learned", candidates=cfg.candidates,
-        checkpoints=checkpoints)
+        checkpoints=checkpoints, use_scorers=use_scorers)
     if mode == "basis":
         cfg = dataclasses.replace(cfg, max_skeleton_length=BASIS_LENGTH)
     t0 = time.perf_counter()
@@ -137,6 +137,9 @@ def main(argv=None) -> int:
     p.add_argument("--checkpoint", action="append", default=[], metavar="MECHANISM=DIR",
                    help="learned mode: this checkpoint for a mechanism instead of the shipped "
                         "one (repeatable)")
+    p.add_argument("--no-scorers", action="store_true",
+                   help="learned mode: the samplers do not rank their candidates with the "
+                        "checkpoints' success scorers")
     p.add_argument("--no-gif", action="store_true")
     p.add_argument("--recount", action="store_true",
                    help="run nothing: compare the --out file's stored rows again (learned "
@@ -172,7 +175,8 @@ def main(argv=None) -> int:
                 "seeds": args.seeds, "first_seed": args.first_seed,
                 "particles": args.particles, "first_batch": args.first_batch,
                 "survivors": args.survivors, "backtracks": args.backtracks,
-                **({"checkpoints": checkpoints} if checkpoints else {})}
+                **({"checkpoints": checkpoints} if checkpoints else {}),
+                **({"scorers": False} if args.no_scorers else {})}
     old = []
     if out.exists():
         data = json.loads(out.read_text())
@@ -204,7 +208,8 @@ def main(argv=None) -> int:
             runs = []
             for seed in seeds:
                 problem = envs.make(task, None, seed)
-                row, replay = run(problem, mode, dataclasses.replace(cfg, seed=seed), checkpoints)
+                row, replay = run(problem, mode, dataclasses.replace(cfg, seed=seed), checkpoints,
+                                  not args.no_scorers)
                 runs.append(row)
                 print(json.dumps({"task": task, "mode": mode, **row}), flush=True)
                 if row["success"] and not gif_done:

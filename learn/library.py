@@ -23,7 +23,8 @@ def induced_macro(mechanism: str) -> Macro:
 
 
 def mechanism_macros(task: str, learned: bool = False, candidates: int = 8,
-                     checkpoints: dict[str, str] | None = None) -> tuple[list[Macro], dict]:
+                     checkpoints: dict[str, str] | None = None, use_scorers: bool = True
+                     ) -> tuple[list[Macro], dict]:
     """(macros, learned samplers) to plan ``task`` with.
 
     A mechanism environment gets its own mechanism (the hand-written reference macro, or its
@@ -37,7 +38,7 @@ def mechanism_macros(task: str, learned: bool = False, candidates: int = 8,
         if learned:
             path = (checkpoints or {}).get(name) or default_checkpoint(name)
             try:
-                macro, s = load_mechanism(path, name, candidates)
+                macro, s = load_mechanism(path, name, candidates, use_scorers=use_scorers)
             except CheckpointError as exc:
                 raise CheckpointError(f"{exc} (train it with `mjx-tamp learn {name}`)") from exc
             macros.append(macro)
