@@ -198,7 +198,7 @@ def main(argv=None) -> int:
     earlier = {(r["task"], r["mode"]): r for r in old} if args.extend else {}
     for (task, mode), was in earlier.items():
         have = settings(was)
-        want = (args.particles, args.first_batch, args.survivors, args.backtracks)
+        want = settings({"run": run_info})
         if (task, mode) in rerun and have != want:
             p.error(f"--extend: the {task} {mode} row was measured with (particles, first "
                     f"batch, survivors, backtracks) {have}, not {want}")

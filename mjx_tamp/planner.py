@@ -658,7 +658,7 @@ class Planner:
         history: list[list[tuple[int, StepPlan]]] = []
         # per step reached, the particles it starts from (kept for a backtrack to it)
         starts: list[tuple[State, list, np.ndarray]] = []
-        fails, backtracks, k = [0] * len(steps), cfg.backtracks, 0
+        backtracks, k = cfg.backtracks, 0
         while k < len(steps):
             op, names = steps[k]
             if len(starts) == k:
@@ -748,9 +748,8 @@ class Planner:
                 # its start states may be what failed it: draw the steps before it again, one
                 # more of them each time this step fails
                 st.failed_runs += 1
-                fails[k] += 1
                 backtracks -= 1
-                back = k - min(k, fails[k])
+                back = k - min(k, st.failed_runs)
                 if progress:
                     progress(f"  back to {steps[back][0]} ({backtracks} backtracks left)")
                 del history[back:], starts[back + 1:]
