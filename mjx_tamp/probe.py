@@ -33,6 +33,7 @@ from mjx_tamp.planner import (
 )
 from mjx_tamp.samplers.base import SampleCounter
 from mjx_tamp.sim.rollout import Reason
+from mjx_tamp.sim.scene import FLOOR_Z
 from mjx_tamp.sim.state import State
 from mjx_tamp.symbolic import (
     GroundOp,
@@ -201,6 +202,22 @@ def probe_steps(planner: Planner, init: State, steps: Sequence[GroundOp], seed: 
     return out
 
 
+def film_framing(where: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, float]:
+    """Where a probe film's camera looks, and from how far: the middle of the positions
+    ``where`` (N, 3) an object took, from far enough to see all of them (0.8-2 m; an object
+    knocked off the table would otherwise shrink everything else), or ``start`` where none is
+    usable. A rollout that blew up, or knocked the object off the table (it falls through the
+    drawn floor, :data:`~mjx_tamp.sim.scene.FLOOR_Z`), shows as it can: framed on it, the camera
+    looked at the sky below the floor."""
+    where = np.asarray(where, np.float64)
+    where = where[np.isfinite(where).all(1) & (where[:, 2] > FLOOR_Z)]
+    if not len(where):
+        where = np.asarray(start, np.float64)[None]
+    lo, hi = where.min(0), where.max(0)
+    distance = float(np.clip(0.4 + 1.2 * np.linalg.norm(hi[:2] - lo[:2]), 0.8, 2.0))
+    return 0.5 * (lo + hi), distance
+
+
 def render_probe(planner: Planner, step: StepProbe, path: str | Path, show: int = 6,
                  frames: int = 6, size: tuple[int, int] = (240, 180)) -> Path | None:
     """A PNG with one row per rolled-out candidate of ``step`` (the first ``show``): ``frames``
@@ -223,13 +240,8 @@ def render_probe(planner: Planner, step: StepProbe, path: str | Path, show: int 
         ks = np.linspace(0, len(traj) - 1, frames).astype(int)
         filmed.append((np.asarray(traj.qpos)[ks], np.asarray(traj.qvel)[ks]))
     where = np.concatenate([scene.object_pose(q, step.obj)[0] for q, _ in filmed])
-    where = where[np.isfinite(where).all(1)]  # a rollout that blew up shows as it can
-    if not len(where):
-        where = scene.object_pose(np.asarray(call.start.qpos[:1]), step.obj)[0]
-    lo, hi = where.min(0), where.max(0)
-    look = 0.5 * (lo + hi)
-    # 2 m at most: an object knocked off the table would otherwise shrink everything else
-    distance = float(np.clip(0.4 + 1.2 * np.linalg.norm(hi[:2] - lo[:2]), 0.8, 2.0))
+    look, distance = film_framing(where, scene.object_pose(np.asarray(call.start.qpos[:1]),
+                                                           step.obj)[0][0])
     w, h = size
     font = ImageFont.load_default(size=14)
     rows = []

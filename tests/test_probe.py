@@ -83,3 +83,19 @@ def test_probe_bad_skeletons_are_clear_errors(args, message, capsys):
     assert main(["probe", "poke", *args]) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_a_film_is_framed_on_the_table_not_on_an_object_fallen_through_the_floor():
+    import numpy as np
+
+    from mjx_tamp.probe import film_framing
+
+    start = np.array([0.55, 0.25, 0.03])
+    # the cube carried to the slope, slid off it, off the table, and fell on below the floor
+    where = np.array([start, [0.3, 0.4, 0.1], [0.12, 0.55, -0.6], [0.1, 0.6, -6.0],
+                      [np.nan, 0.0, 0.0]])
+    look, distance = film_framing(where, start)
+    np.testing.assert_allclose(look, [0.335, 0.4, -0.25])
+    assert 0.8 <= distance <= 2.0
+    look, _ = film_framing(where[3:], start)  # nothing usable: the object's start
+    np.testing.assert_allclose(look, start)

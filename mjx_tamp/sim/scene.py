@@ -24,6 +24,9 @@ from mjx_tamp.geometry.shapes import GeomKind, Shape
 from mjx_tamp.robot import panda
 
 GRIPPER = "gripper"
+FLOOR_Z = -0.75
+"""Height (m) of the floor under the table: drawn only, nothing collides with it, so an object
+knocked off the table falls on below it."""
 """The name the hand and fingers go by in atoms (the gripper is a tool of its own)."""
 
 
@@ -185,7 +188,7 @@ def scene_xml(spec: SceneSpec) -> str:
     <light pos="0.4 -0.6 2.0" dir="0 0.3 -1" directional="true" castshadow="true"/>
     <light pos="1.5 1.0 1.5" dir="-0.6 -0.4 -0.8" directional="true" castshadow="false"
            diffuse="0.3 0.3 0.3"/>
-    <geom name="floor" type="plane" size="3 3 0.1" pos="0 0 -0.75" material="floor"
+    <geom name="floor" type="plane" size="3 3 0.1" pos="0 0 {FLOOR_Z}" material="floor"
           contype="0" conaffinity="0"/>
     {"".join(bodies)}
     {arm}
