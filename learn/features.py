@@ -14,6 +14,10 @@ Per slot (roles as the planner binds them):
   (from version 3 without rel(object in support): where the held object is now says little
   about where it should go, and a composite task brings it from elsewhere than training did,
   so that it came to 130-200 deviations from slope_blocker's training data)          C = 49
+  (from version 4 also what already rests on the support: rel(the other movable body nearest
+  the support's centre within its footprint, in the support frame) and 1, or zeros where none
+  is; slope_blocker's cube goes against the blocker, which its placement could not see)
+                                                                                     C = 59
 - CONTACT (tool, target, support): shape(tool), shape(target), shape(support),
   xyz_yaw(target in base), xyz_yaw(target in support), rel(target in tool),
   rel(TCP in tool; the identity for the gripper)                                    C = 82
@@ -44,8 +48,8 @@ from mjx_tamp.samplers import bodies
 from mjx_tamp.sim.scene import GRIPPER, Scene
 
 SPEC_NAME = "shape-pose"
-SPEC_VERSION = 3
-READ_VERSIONS = (1, 2, 3)
+SPEC_VERSION = 4
+READ_VERSIONS = (1, 2, 3, 4)
 SHAPE_DIM = 16
 POSE_DIM = 8
 REL_DIM = 9
@@ -53,6 +57,11 @@ SLOTS = ("grasp", "placement", "contact")
 ROLES = {"grasp": ("object",), "placement": ("object", "support"),
          "contact": ("tool", "target", "support")}
 PARAM_DIM = {"grasp": REL_DIM, "placement": REL_DIM, "contact": REL_DIM + 4}
+RESTING_MARGIN = 0.02
+"""How far (m) beyond a support's footprint a body's origin may lie and still count as resting
+on it (version 4's placement context)."""
+RESTING_HEIGHT = 0.25
+"""How far (m) above a support's top a body's origin may lie and still count as resting on it."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,7 +111,8 @@ def slot_name(kind) -> str:
 def context_dim(kind, version: int = SPEC_VERSION) -> int:
     k = slot_name(kind)
     return {"grasp": SHAPE_DIM + POSE_DIM,
-            "placement": 2 * SHAPE_DIM + POSE_DIM + (1 + (version < 3)) * REL_DIM,
+            "placement": (2 * SHAPE_DIM + POSE_DIM + (1 + (version < 3)) * REL_DIM
+                          + (version >= 4) * (REL_DIM + 1)),
             "contact": 3 * SHAPE_DIM + 2 * POSE_DIM + 2 * REL_DIM}[k]
 
 
@@ -205,6 +215,29 @@ def _tcp_in(scene: Scene, name: str, qpos: np.ndarray) -> np.ndarray:
     return np.concatenate([pos, rot_to_6d(rot)], -1)
 
 
+def resting_on(scene: Scene, support: str, held: str, qpos: np.ndarray) -> np.ndarray:
+    """(B, REL_DIM + 1): rel of the movable body (not ``held``) whose origin lies within
+    ``support``'s footprint (its bounds in its own frame, :data:`RESTING_MARGIN` wider, up to
+    :data:`RESTING_HEIGHT` above its top) nearest its centre, and 1; zeros where none does."""
+    lo, hi = np.asarray(bodies.body_shape(scene, support).bounds, np.float64)
+    centre = (lo + hi) / 2
+    s_pos, s_quat = _pose(scene, support, qpos)
+    out = np.zeros((len(qpos), REL_DIM + 1), np.float64)
+    best = np.full(len(qpos), np.inf)
+    for name in scene.object_names:
+        if name in (held, support):
+            continue
+        pos, rot = relative(s_pos, s_quat, *_pose(scene, name, qpos))
+        inside = (np.all(np.abs(pos[:, :2] - centre[:2]) <= (hi - lo)[:2] / 2 + RESTING_MARGIN,
+                         -1)
+                  & (pos[:, 2] >= lo[2] - RESTING_MARGIN) & (pos[:, 2] <= hi[2] + RESTING_HEIGHT))
+        dist = np.linalg.norm(pos[:, :2] - centre[:2], axis=-1)
+        take = inside & (dist < best)
+        best = np.where(take, dist, best)
+        out[take] = np.concatenate([pos, rot_to_6d(rot), np.ones((len(pos), 1))], -1)[take]
+    return out
+
+
 def context(kind, scene: Scene, names: Mapping[str, str], qpos: np.ndarray,
             spec: FeatureSpec = FeatureSpec()) -> np.ndarray:
     """Context rows (B, C) for slot ``kind`` with role -> body ``names`` (the roles of
@@ -237,6 +270,8 @@ def context(kind, scene: Scene, names: Mapping[str, str], qpos: np.ndarray,
             pos, rot = rel(names["support"], names["object"])
             parts.append(np.concatenate([pos, rot_to_6d(rot)], -1))
         parts.append(_tcp_in(scene, names["object"], qpos))
+        if spec.version >= 4:
+            parts.append(resting_on(scene, names["support"], names["object"], qpos))
     else:
         tool, target, support = names["tool"], names["target"], names["support"]
         s_pos, s_rot = rel(support, target)

@@ -98,8 +98,10 @@ def test_feature_spec_is_versioned():
     spec = FeatureSpec()
     d = spec.to_dict()
     assert FeatureSpec.from_dict(d) == spec
-    assert d["context_dim"] == {"grasp": 24, "placement": 49, "contact": 82}
+    assert d["context_dim"] == {"grasp": 24, "placement": 59, "contact": 82}
     assert d["param_dim"]["contact"] == 13
+    v3 = FeatureSpec(version=3).to_dict()  # a placement did not see what rests on the support
+    assert v3["context_dim"]["placement"] == 49 and FeatureSpec.from_dict(v3).version == 3
     v2 = FeatureSpec(version=2).to_dict()  # a placement also saw the held object's pose
     assert v2["context_dim"]["placement"] == 58 and FeatureSpec.from_dict(v2).version == 2
     with pytest.raises(CheckpointError):
@@ -114,6 +116,24 @@ def test_feature_spec_is_versioned():
         FeatureSpec.from_dict({**d, "context_dim": {"grasp": 1}})
     with pytest.raises(CheckpointError):
         FeatureSpec.from_dict({"name": "other"})
+
+
+def test_a_placement_sees_the_body_resting_on_its_support_and_not_one_beside_it():
+    p = envs.make("slope_blocker", "wooden_stick", seed=0)
+    scene, qpos = p.scene, np.asarray(p.state.qpos)[None]
+    # at the start nothing rests on the slope: the stick and the cube lie on the table beside it
+    assert np.all(features.resting_on(scene, "slope", "cube", qpos) == 0)
+    on = qpos.copy()  # the stick put on the slope, 3 cm along it from its centre
+    adr = scene.object_qpos_adr[scene.object_index("wooden_stick")]
+    slope = next(f for f in scene.spec.fixtures if f.name == "slope")
+    on[0, adr:adr + 3] = np.asarray(slope.pos) + (0.03, 0.0, 0.05)
+    rest = features.resting_on(scene, "slope", "cube", on)
+    assert rest[0, -1] == 1.0
+    rel, _ = features.relative(np.asarray(slope.pos)[None], np.asarray(slope.quat)[None],
+                               on[:, adr:adr + 3], on[:, adr + 3:adr + 7])
+    np.testing.assert_allclose(rest[0, :3], rel[0], atol=1e-6)
+    # the held object itself is not what rests there
+    assert np.all(features.resting_on(scene, "slope", "wooden_stick", on) == 0)
 
 
 @pytest.fixture(scope="module")
@@ -147,9 +167,13 @@ def test_features_are_deterministic_and_sized(hook):
         assert np.all(np.isfinite(a))
     # version 3's placement is version 2's without the held object's pose in the support
     v2 = features.context("placement", scene, roles, states.qpos, FeatureSpec(version=2))
-    v3 = features.context("placement", scene, roles, states.qpos)
+    v3 = features.context("placement", scene, roles, states.qpos, FeatureSpec(version=3))
     assert v2.shape == (3, 58)
     np.testing.assert_array_equal(v3, np.concatenate([v2[:, :40], v2[:, 49:]], -1))
+    # version 4's is version 3's and what rests on the support: the target, on the table
+    v4 = features.context("placement", scene, roles, states.qpos)
+    np.testing.assert_array_equal(v4[:, :49], v3)
+    assert np.all(v4[:, -1] == 1.0)
     # the gripper as the tool has its own shape row
     g = features.context("contact", scene, {**roles, "tool": "gripper"}, states.qpos)
     assert not np.allclose(g[:, :features.SHAPE_DIM], a[:, :features.SHAPE_DIM])
