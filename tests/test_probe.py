@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 from PIL import Image
 
@@ -86,8 +87,6 @@ def test_probe_bad_skeletons_are_clear_errors(args, message, capsys):
 
 
 def test_a_film_is_framed_on_the_table_not_on_an_object_fallen_through_the_floor():
-    import numpy as np
-
     from mjx_tamp.probe import film_framing
 
     start = np.array([0.55, 0.25, 0.03])

@@ -24,10 +24,10 @@ from mjx_tamp.geometry.shapes import GeomKind, Shape
 from mjx_tamp.robot import panda
 
 GRIPPER = "gripper"
+"""The name the hand and fingers go by in atoms (the gripper is a tool of its own)."""
 FLOOR_Z = -0.75
 """Height (m) of the floor under the table: drawn only, nothing collides with it, so an object
 knocked off the table falls on below it."""
-"""The name the hand and fingers go by in atoms (the gripper is a tool of its own)."""
 
 
 @dataclasses.dataclass(frozen=True)
