@@ -17,7 +17,10 @@ A learned row is compared with the generic row of its task that was searched the
 (particles, first batch, survivors, backtracks), on the seeds both ran, by the medians over
 every seed with the unsolved ones included: an unsolved generic seed counts at the samples it
 had spent, a lower bound on what it needed, and an unsolved learned seed as never finishing.
-The ratio is so a lower bound on how many times fewer samples the learned samplers need.
+The ratio is so a lower bound on how many times fewer samples the learned samplers need. Its
+90% interval comes from drawing the seeds again with replacement, each with both of its runs
+(``learn.evaluate.ratio_interval``): one solve is chaotic, and the same seeds on another machine
+moved single seeds 7-13x either way.
 """
 
 from __future__ import annotations
@@ -110,15 +113,17 @@ def add_vs_generic(rows: list[dict]) -> None:
 
 def print_table(rows: list[dict]) -> None:
     print(f"\n{'task':<30}{'mode':<9}{'success':>8}{'med samples':>12}{'med wall s':>11}"
-          f"{'skeletons':>10}{'fewer >=':>9}")
+          f"{'skeletons':>10}{'fewer >=':>9}{'90% interval':>15}")
     for r in rows:
-        vs = r.get("vs_generic", {}).get("fewer_at_least")
+        vs = r.get("vs_generic", {})
+        ci = vs.get("fewer_interval_90")
         print(f"{r['task']:<30}{r['mode']:<9}{r['success_rate']:>8.2f}"
               f"{fmt(r['median_samples']):>12}{fmt(r['median_wall_s']):>11}"
-              f"{fmt(r['median_skeletons_tried']):>10}{fmt(vs):>9}")
+              f"{fmt(r['median_skeletons_tried']):>10}{fmt(vs.get('fewer_at_least')):>9}"
+              f"{'-' if ci is None else f'{ci[0]:g}-{ci[1]:g}':>15}")
     print("fewer >=: on the seeds both ran, generic's median samples over every seed (an "
           "unsolved one counted at what it spent) over learned's (an unsolved one never "
-          "finishing)")
+          "finishing); 90% interval: of that ratio, the seeds drawn again with both runs")
 
 
 def main(argv=None) -> int:

@@ -23,6 +23,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 import envs
 from learn import checkpoint
 from learn.induction import macro_to_json
@@ -124,13 +126,35 @@ def fewer_at_least(baseline, runs) -> float | None:
 
 def against_generic(generic, learned) -> dict:
     """The comparison the benchmarks record, instance by instance the same: generic's median
-    over every instance at least, learned's at most, and :func:`fewer_at_least`."""
+    over every instance at least, learned's at most, :func:`fewer_at_least`, and its
+    :func:`ratio_interval`."""
     if len(generic) != len(learned):
         raise ValueError(f"{len(generic)} baseline runs against {len(learned)}")
     lower, _ = median_bounds(generic)
     _, upper = median_bounds(learned)
     return {"generic_median_at_least": lower, "learned_median_at_most": upper,
-            "fewer_at_least": None if not upper else round(lower / upper, 2)}
+            "fewer_at_least": None if not upper else round(lower / upper, 2),
+            "fewer_interval_90": ratio_interval(generic, learned)}
+
+
+def ratio_interval(generic, learned, confidence: float = 0.9, resamples: int = 4000,
+                   seed: int = 0) -> list[float] | None:
+    """A paired bootstrap interval of :func:`fewer_at_least`: the instances drawn again with
+    replacement, each with both of its runs, ``resamples`` times, and the central
+    ``confidence`` of the ratios (percentiles; a draw whose learned median is unsolved counts
+    as 0). Searches are chaotic: the same code, checkpoints and seeds on another machine moved
+    single instances 7-13x either way, so a median of 10-20 instances is a coarse estimate.
+    None for fewer than 5 instances."""
+    if len(generic) != len(learned):
+        raise ValueError(f"{len(generic)} baseline runs against {len(learned)}")
+    if len(generic) < 5:
+        return None
+    g = np.array([float(r["samples"]) for r in generic])
+    lr = np.array([float(r["samples"]) if r["success"] else np.inf for r in learned])
+    pick = np.random.default_rng(seed).integers(0, len(g), (resamples, len(g)))
+    ratio = np.median(g[pick], axis=1) / np.median(lr[pick], axis=1)
+    tail = (1 - confidence) / 2 * 100
+    return [round(float(v), 2) for v in np.percentile(ratio, [tail, 100 - tail])]
 
 
 def floor_samples(steps: int, particles: int, first_batch: int | None = None,

@@ -83,6 +83,26 @@ def test_the_median_over_every_instance_is_bounded_by_what_the_unsolved_spent():
         evaluate.fewer_at_least(runs, learned[:4])
 
 
+def test_the_ratio_comes_with_a_paired_bootstrap_interval():
+    generic = [{"success": True, "samples": n} for n in (500, 700, 800, 900, 1500, 3000)]
+    learned = [{"success": True, "samples": n} for n in (30, 60, 40, 90, 2000, 50)]
+    point = evaluate.fewer_at_least(generic, learned)  # 850 over 55
+    low, high = evaluate.ratio_interval(generic, learned)
+    assert low < point < high
+    assert evaluate.ratio_interval(generic, learned) == [low, high]  # seeded
+    assert evaluate.against_generic(generic, learned)["fewer_interval_90"] == [low, high]
+    # the instances are drawn with both of their runs: where every learned run needs a tenth
+    # of its generic one, every draw says 10 (unpaired draws would scatter)
+    tenth = [{"success": True, "samples": r["samples"] / 10} for r in generic]
+    assert evaluate.ratio_interval(generic, tenth) == [10.0, 10.0]
+    # half the learned unsolved: draws with an unsolved median count as 0
+    unsolved = [dict(r, success=i % 2 == 0) for i, r in enumerate(learned)]
+    assert evaluate.ratio_interval(generic, unsolved)[0] == 0.0
+    assert evaluate.ratio_interval(generic[:4], learned[:4]) is None
+    with pytest.raises(ValueError, match="6 baseline runs against 5"):
+        evaluate.ratio_interval(generic, learned[:5])
+
+
 def test_the_floor_is_what_a_solve_spends_when_every_rollout_succeeds():
     """Measured medians of the learned center_of_mass (2 steps) sat at these: 16 at 8
     particles (each step's first round of 8 holds the 2 survivors a step needs), 4 at a first
