@@ -147,6 +147,9 @@ def ratio_interval(generic, learned, confidence: float = 0.9, resamples: int = 4
     None for fewer than 5 instances."""
     if len(generic) != len(learned):
         raise ValueError(f"{len(generic)} baseline runs against {len(learned)}")
+    if not 0 < confidence < 1 or resamples < 1:
+        raise ConfigError(f"an interval needs a confidence in (0, 1) and at least one "
+                          f"resample, got {confidence} and {resamples}")
     if len(generic) < 5:
         return None
     g = np.array([float(r["samples"]) for r in generic])

@@ -8,7 +8,7 @@ import pytest
 
 from learn import evaluate
 from learn.train import default_checkpoint, load_mechanism
-from mjx_tamp.errors import CheckpointError
+from mjx_tamp.errors import CheckpointError, ConfigError
 from mjx_tamp.symbolic import Macro, SlotKind, Step
 
 
@@ -101,6 +101,8 @@ def test_the_ratio_comes_with_a_paired_bootstrap_interval():
     assert evaluate.ratio_interval(generic[:4], learned[:4]) is None
     with pytest.raises(ValueError, match="6 baseline runs against 5"):
         evaluate.ratio_interval(generic, learned[:5])
+    with pytest.raises(ConfigError, match="confidence in"):
+        evaluate.ratio_interval(generic, learned, confidence=90)
 
 
 def test_the_floor_is_what_a_solve_spends_when_every_rollout_succeeds():
