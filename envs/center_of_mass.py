@@ -15,7 +15,7 @@ BLOCK_HALF = (0.02, 0.02, 0.075)
 STAND_XY = (0.45, -0.22)
 # The object starts on this stand, overhanging it all round. 12 cm tall: a hand closing
 # vertically on a thin object spans 10 cm below it (the hand is 20 cm along its fingers'
-# axis), so on a 10 cm stand no grasp of the 3 mm document cleared the table.
+# axis), so on a 10 cm stand no grasp of the 3 mm document clears the table.
 STAND_HALF = (0.025, 0.025, 0.06)
 
 

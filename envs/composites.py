@@ -44,8 +44,8 @@ class EdgeLeverEnv(MechanismEnv):
     def layout(self, variant: str, config: EnvConfig) -> Layout:
         # Unguided, a push slides the board off its rig. The rig stands where the lever
         # environment has it: the learned lever's contexts (the board's pose in the robot's
-        # frame) saw no other place, and with the rig at y = -0.16 its placements on the board
-        # kept 0-1 of 19-62 rollouts at seed 0 (8-10 of 122-192 at y = 0).
+        # frame) come from that place only, and its placements on the board hold far less
+        # often on a rig moved elsewhere.
         board, rig = lever_rig(0.0, guided=True)
         slots = (board, Slot(variant, variant, xy=(0.48, 0.31)))
         return Layout(slots, rig, frozenset({holding("board")}),
@@ -76,11 +76,10 @@ class PokeSlopeBlockerEnv(MechanismEnv):
 
     def layout(self, variant: str, config: EnvConfig) -> Layout:
         target, tunnel = tunnel_with_target(TUNNEL_XY, model="slider")
-        # The tool lies where the poke environment has it. The slope stands clear of the lane
-        # the poke needs (the arm pushes along +y into the tunnel's near mouth): at (0.55, -0.27)
-        # it was in that lane (pushes collided with it), and with the tool at (0.3, -0.02)
-        # none of 73 pokes rolled out at seed 0 passed (the stick slipped from the fingers, or
-        # the cube did not move); from here 17 of 59 did.
+        # The tool lies where the poke environment has it: from a pose nearer the tunnel the
+        # pokes fail (the stick slips from the fingers, or the cube does not move). The slope
+        # stands clear of the lane the poke needs (the arm pushes along +y into the tunnel's
+        # near mouth), where pushes would collide with it.
         slots = (Slot(variant, variant, xy=(0.42, -0.25)), target)
         return Layout(slots, (tunnel, slope_at((0.3, 0.38))),
                       frozenset({on("target", "slope"), hand_empty()}),

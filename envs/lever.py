@@ -16,19 +16,18 @@ enough in (7 cm) that the lower finger, 5 cm long, passes under the lifted near 
 reaching it; the step keeps the swing short, so that even the 400 g box does not slam the far
 end down. MuJoCo's soft contacts let the tipped, loaded board creep down its slope (mm/s): the
 fence ends the creep within about 2 cm and keeps a weight from sliding off the far end. (A
-taller fulcrum with the far end landing on the table instead tips the board 22 degrees: the box
-then slid off.)
+taller fulcrum with the far end landing on the table would tip the board 22 degrees, steep
+enough for the box to slide off.)
 
 The weights: a box, a spoon and a dipper lie on the table. The flat calculator and caliper, which
 no grasp takes from the table, start overhanging its edge, as a push over it leaves them (and
 as ``edge_lever`` hands them to the lever). The board lies free, without the rails
-(``guides``) it has in ``edge_lever``: between them, self-play reached the goal in 2 of 3
-calculator instances and no caliper one (with rails for every weight, 0 of the 4 spoon and
-dipper instances tried), against 3 and 2 of 3 with the board free.
+(``guides``) it has in ``edge_lever``: between them, self-play reaches the goal less often,
+with every weight, than with the board free.
 
 The board is light (a balsa-like 40 g) so that even a 20 g walnut outweighs it on the far arm:
 20 g x ~9 cm = 1.8e-3 kg m against at most 40 g x 2.5 cm = 1.0e-3 kg m with the board's x
-jitter. (The walnut is no longer one of the weights: the hand cannot take it from the table.)
+jitter. (The walnut is not one of the weights: the hand cannot take it from the table.)
 """
 
 from __future__ import annotations
@@ -115,11 +114,11 @@ def stop() -> Shape:
     at the step's height). MuJoCo's soft contacts let a loaded board creep down its slope
     (mm/s); the fence ends the creep, and keeps a weight from sliding off the far end.
 
-    The fence leans out by ``FENCE_LEAN`` above the step. Upright, it locked a bare board whose
-    near end a push had lifted and whose far edge it had slid against the fence: tipped back
-    toward level about the fulcrum, the far edge moves out, into an upright fence, so the board
-    stayed tipped 13 degrees without a weight (with a slippery fence too), and the hand took it
-    without the lever. Leaning 10 degrees or more, the fence lets it fall back (at 8, not)."""
+    The fence leans out by ``FENCE_LEAN`` above the step. An upright fence locks a bare board
+    whose near end a push has lifted and whose far edge it has slid against the fence: tipped
+    back toward level about the fulcrum, the far edge moves out, into the upright fence, so the
+    board stays tipped without a weight (even against a slippery fence), and the hand takes it
+    without the lever. A fence leaning 10 degrees or more lets it fall back."""
     z = float(_far_end_tipped()[1])
     top = z + 2 * BOARD_HALF[2] + FENCE_RISE
     t, lean = FENCE_HALF_X, FENCE_LEAN
@@ -188,15 +187,16 @@ def guides() -> Shape:
     """Two rails along the board's sides, from just before its near end to the fence (frame
     origin on the table midway between them, at the rest's x), ``GUIDE_RISE`` above its top:
     with a fence closer behind the far end, they keep a push from sliding or lifting the board
-    off its rig. Rails from the rest on, 1.2 cm high, let a push swing the overhanging near end
-    sideways and the board climb onto them (3 cm high too); along the whole board they cost
-    half the grasps of the tipped near end (15-31 of 1,024 generic grasps valid, 41-61 with
-    rails from the rest on).
+    off its rig. They run along the whole board because rails from the rest on (1.2 cm or
+    3 cm high) let a push swing the overhanging near end sideways and the board climb onto
+    them; the price is that the rails beside the tipped near end rule out about half of its
+    generic grasps.
 
     Nothing stops a drag toward the robot: that moves the board's centre of mass further onto
     the near side, where it stays resting on the rest and the fulcrum, level and ungraspable,
     until the far end leaves the fulcrum 13 cm later. (A kerb just before the near end, as high
-    as the rails, left 2-4 of 1,024 generic grasps of the tipped board valid.)"""
+    as the rails, would stop the drag, but leaves almost no generic grasp of the tipped board
+    valid.)"""
     bx, bz = board_pose()
     top = bz + BOARD_HALF[2] + GUIDE_RISE
     start = bx - BOARD_HALF[0] - GUIDE_OVERHANG - rest_x()  # frame x of the rails' near ends
@@ -228,14 +228,14 @@ def lever_rig(y: float, guided: bool = False) -> tuple[Slot, tuple[Placed, ...]]
 
 FLAT_WEIGHTS = ("calculator", "caliper")
 FLAT_INSET = (0.01, 0.02)
-"""A flat weight's centre of mass lies this far inside the table's edge, at any yaw (pushes over
-the edge in ``edge_lever`` turned the calculator by 10-75 degrees)."""
+"""A flat weight's centre of mass lies this far inside the table's edge, at any yaw (a push over
+the edge in ``edge_lever`` leaves the weight turned by an unpredictable, often large, angle)."""
 
 
 class LeverEnv(MechanismEnv):
     name = "lever"
     # Not the walnut (20 g, 2.4 cm tall): no grasp of it lying on the table clears the table
-    # (the fingers reach 2.5 cm past the grasp point), so 0 of 1,024 generic grasps were valid.
+    # (the fingers reach 2.5 cm past the grasp point).
     variants = ("box", "spoon", "dipper", *FLAT_WEIGHTS)
     variant_role = "weight"
     description = "place a heavy object on the board's raised end so the other end lifts clear"

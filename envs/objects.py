@@ -82,8 +82,8 @@ def hammer() -> Shape:
 
 
 def spoon() -> Shape:
-    """A 25 cm serving spoon: a 1.4 cm thick handle and an oval bowl, flush below. (With an
-    8 mm handle the only grasps left were on the bowl, where the spoon pivots in the fingers.)"""
+    """A 25 cm serving spoon: a 1.4 cm thick handle and an oval bowl, flush below. (A thinner
+    handle, 8 mm, leaves only grasps on the bowl, where the spoon pivots in the fingers.)"""
     return Shape("spoon", (
         box((0.085, 0.008, 0.007)),
         convex(prism_vertices(0.022, 0.008, 12, scale_xy=(1.5, 1.0)), pos=(0.115, 0.0, 0.001)),

@@ -7,9 +7,8 @@ model: the slippery cube (friction 0.1, 100 g) slides on the 12 degree plank (ta
 while every blocker (friction 0.5-0.6, 60-120 g) holds itself and the cube: the pyramidal friction
 cone only guarantees mu / sqrt(2) in the worst tangent direction, so a blocker needs
 m_b (0.42 cos a - sin a) > m_c (sin a - 0.1 cos a), which holds 2x for the 60 g wooden stick.
-The stacked contact (cube on blocker on slope) needs more solver iterations than the project's
-old default of 4 to converge (with 4 the cube was launched off the blocker); the project's
-10 suffice.
+The stacked contact (cube on blocker on slope) needs more than 4 solver iterations to converge
+(with 4 the cube is launched off the blocker); the project's default of 10 suffices.
 """
 
 from __future__ import annotations
@@ -28,7 +27,7 @@ SLOPE_XY = (0.55, 0.2)
 RAISE = 0.08
 """Height (m) of the plank's low edge above the table, on a pedestal: above the cube's 5 cm, so a
 cube that slides off lands on the table clear of the plank. (With the edge on the table, a cube
-resting against it touched plank and table at once, and that satisfied on(cube, slope).)"""
+resting against it would touch plank and table at once, and that satisfies on(cube, slope).)"""
 PEDESTAL = 0.03
 """Depth (m) of the pedestal under the low edge; its front face is flush with the edge."""
 OBJECT_FRICTION = SLIPPERY  # the plank's surface: MuJoCo takes the larger of two frictions

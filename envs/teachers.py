@@ -366,7 +366,7 @@ def carry_to(run: Run, obj: str, pos, yaw: float, via_z: float = CLEAR_Z) -> np.
 HOOK_GRASP_X = -0.12
 """Where the teacher holds the L-stick's handle (m along it from the tool's origin, 4 cm from
 its end): far enough back to reach behind the target, but 16 cm from the tool's centre of mass,
-where the pinch does not hold the tool level in the air (it tilted 20-30 degrees in trials). The
+where the pinch does not hold the tool level in the air (lifted, it tilts in the fingers). The
 tool is therefore slid on the table, its handle's end lifted ``HOOK_LIFT``."""
 HOOK_PITCH = np.deg2rad(10.0)
 """The approach leans this far forward (about the closing axis): it extends the arm's reach."""

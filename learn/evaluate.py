@@ -2,8 +2,8 @@
 
 A checkpoint is solved on instances it never trained on (:data:`EVAL_SEEDS` and up, apart from
 self-play's 100 and the benchmark's 1000). A learned sampler is not better than the generic one
-at every step: the lever's learned weight grasp kept 54-60% of its rollouts where the generic
-one keeps 84%. Which one pays is decided end to end: :func:`select_steps` puts each learned step
+at every step (the lever's learned weight grasp survives its rollouts less often than the
+generic one). Which one pays is decided end to end: :func:`select_steps` puts each learned step
 back on the generic sampler in turn and keeps the change where the median samples to the first
 solution fall to :data:`MIN_GAIN` of the best so far or below, with no more instances unsolved.
 The weights stay in the checkpoint; only the macro stops naming the steps put back.
@@ -142,8 +142,9 @@ def ratio_interval(generic, learned, confidence: float = 0.9, resamples: int = 4
     """A paired bootstrap interval of :func:`fewer_at_least`: the instances drawn again with
     replacement, each with both of its runs, ``resamples`` times, and the central
     ``confidence`` of the ratios (percentiles; a draw whose learned median is unsolved counts
-    as 0). Searches are chaotic: the same code, checkpoints and seeds on another machine moved
-    single instances 7-13x either way, so a median of 10-20 instances is a coarse estimate.
+    as 0). Searches are chaotic: the same code, checkpoints and seeds on another machine can
+    move a single instance several times either way, so a median of 10-20 instances is a
+    coarse estimate.
     None for fewer than 5 instances."""
     if len(generic) != len(learned):
         raise ValueError(f"{len(generic)} baseline runs against {len(learned)}")

@@ -13,10 +13,10 @@ Per slot (roles as the planner binds them):
   rel(object in support), rel(TCP in object: the current grasp)                     C = 58
   (from version 3 without rel(object in support): where the held object is now says little
   about where it should go, and a composite task brings it from elsewhere than training did,
-  so that it came to 130-200 deviations from slope_blocker's training data)          C = 49
+  far outside slope_blocker's training data)                                        C = 49
   (from version 4 also what already rests on the support: rel(the other movable body nearest
   the support's centre within its footprint, in the support frame) and 1, or zeros where none
-  is; slope_blocker's cube goes against the blocker, which its placement could not see)
+  is; slope_blocker's cube goes against the blocker, which version 3's context does not show)
                                                                                      C = 59
 - CONTACT (tool, target, support): shape(tool), shape(target), shape(support),
   xyz_yaw(target in base), xyz_yaw(target in support), rel(target in tool),

@@ -109,7 +109,7 @@ def _placement_checks(pose: Pose, held: SurfaceCloud, held_points: Array, suppor
             world = _onto_rest(world, rests, com, up)
         # Lowered straight down, the held object first touches the support at the point with
         # the least height above the support's top beneath it; its lowest point overall may
-        # hang beside the support (the corner of a sheet centred on a small block always did).
+        # hang beside the support (the corner of a sheet centred on a small block does).
         pts = checks.posed_points(world, held.points)  # (n, S, 3)
         s = pts.shape[1]
         top, normals, over = checks.support_top(planes, pts[..., :2].reshape(-1, 2))
@@ -144,13 +144,13 @@ def _contact_checks(pose: Pose, push: Array, tool_points: Array, target: Surface
     def one(pose, push, tp, ns, obs):
         n = pose.pos.shape[0]
         # Along its push line, where a drawn tool first touches is geometry, not learning: the
-        # checks want it within millimetres (2 mm deep, 1 cm off), and 95% of the learned poke
-        # contacts, 4-6 cm off at the median, failed only there.
+        # checks want it within millimetres (2 mm deep, 1 cm off), while learned contacts land
+        # centimetres off and would fail on that alone.
         t, hit, touched, normal = checks.touch_point(pose, tool_points, push, planes)
         pose = Pose(pose.pos + t[:, None] * push, pose.quat)
-        # So is pushing along the inward normal where it touches (C's definition): 26 of 64
-        # learned pushes of the edge's plate ran 20-60 degrees off it, slid along the rim
-        # and moved the plate a third to two thirds of their length; none survived.
+        # So is pushing along the inward normal where it touches (C's definition): a push
+        # drawn tens of degrees off it slides along the rim and moves the target only part of
+        # its length.
         on_face = jnp.sum(normal * -push, -1) >= facing_min
         along = (-push) @ target.normals.T  # (n, M)
         facing = along >= facing_min

@@ -1,12 +1,10 @@
 """A learned success classifier p(success | context, params) that ranks a step's candidates.
 
 The mixture density network of a slot is fit on successes alone; self-play also records every
-failure, and for the hard steps failures are 95-99% of the rows. A small classifier fit on both
+failure, and for the hard steps nearly all rows are failures. A small classifier fit on both
 (class-balanced logistic loss, Adam, early stopping on a validation split) tells a good
-candidate from a bad one: on the hook's pull it separated one held-out self-play instance's
-successes from its failures with a median AUC of 0.94 over instances, and its top tenth of the
-generic candidates succeeded 6x as often as all of them. The planner rolls out the candidates it
-scores highest first (:meth:`mjx_tamp.actions.Proposer.propose`).
+candidate from a bad one within an instance, so the planner rolls out the candidates it scores
+highest first (:meth:`mjx_tamp.actions.Proposer.propose`).
 """
 
 from __future__ import annotations
@@ -26,9 +24,9 @@ from mjx_tamp.errors import ConfigError
 MIN_EACH = 10
 """A scorer needs at least this many successes and as many failures."""
 MIN_AUC = 0.75
-"""A scorer is kept only if it ranks its validation rows at least this well (the hook's target
-grasp, 455 winners and 17 failures, came to 0.34, worse than chance), and the candidates of
-held-out instances too (:func:`instance_auc`)."""
+"""A scorer is kept only if it ranks its validation rows at least this well (a step with few
+failures can give a scorer worse than chance), and the candidates of held-out instances too
+(:func:`instance_auc`)."""
 FOLDS = 3
 """Instance folds of :func:`instance_auc`."""
 
@@ -132,9 +130,19 @@ def instance_auc(context: np.ndarray, params: np.ndarray, ok: np.ndarray, instan
     into ``folds`` folds, a scorer fit on the others scores each fold, and the result is the
     median over held-out instances (with a success and a failure each) of their own AUC. The
     planner ranks one instance's candidates against each other, so rows of the same instance
-    in both the training and the validation split (as in :func:`fit_scorer`) flatter it: the
-    poke's push scorer had a validation AUC of 0.81 and planned no better. NaN when no fold
-    can be held out (too few instances, or too few successes outside one)."""
+    in both the training and the validation split (as in :func:`fit_scorer`) flatter it: a
+    scorer can rank its validation split well and still not help the planner.
+
+    Args:
+        context: (N, C) context rows of one step (or (N, ...), flattened per row).
+        params: (N, P) parameter vectors of the same rows.
+        ok: (N,) whether each row's candidate succeeded.
+        instance: (N,) the self-play instance each row came from.
+
+    Returns:
+        The median held-out AUC; NaN when no fold can be held out (too few instances, or too
+        few successes outside one).
+    """
     ok, instance = np.asarray(ok, bool), np.asarray(instance)
     ids = np.unique(instance)
     mixed = [i for i in ids if 0 < ok[instance == i].sum() < (instance == i).sum()]

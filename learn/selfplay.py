@@ -9,9 +9,8 @@ makes the dataset resumable: instances already on disk are skipped, but only in 
 whose manifest (``selfplay.json``: macro, feature spec, planner settings) matches the run's.
 
 A *refinement round* runs the same on further seeds with the samplers learned from the first
-round: where a generic step rarely succeeds (the hook's generic pull, about once in 75
-samples), the first round leaves a model a few dozen winners to fit, and the learned samplers
-find many more.
+round: where a generic step rarely succeeds (the hook's generic pull), the first round leaves
+a model few winners to fit, and the learned samplers find many more.
 """
 
 from __future__ import annotations

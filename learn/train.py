@@ -38,10 +38,9 @@ DEMOS = Path(envs.__file__).parent / "demos"
 CHECKPOINTS = Path(__file__).parent / "checkpoints"
 MIN_WINNERS = 10
 """Below this many goal-reaching samples a step trains on its step-level successes (10 is also
-the fewest a model is fit on). Few winners beat many step successes: the poke's 15 winning
-stick grasps hold it at the far end, most of its 1,181 successful grasps do not (at 40 the
-learned poke's contact step kept 0-3 of 13-31 rollouts at the composite's seed 0, at 10 it
-kept 12 of 51)."""
+the fewest a model is fit on). Few winners beat many step successes, so the threshold is low:
+the poke's winning stick grasps hold it at the far end, most of its successful grasps do not,
+and a contact step learned from the latter rarely pushes the target out."""
 
 
 @dataclasses.dataclass(frozen=True)

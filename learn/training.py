@@ -61,8 +61,8 @@ class Standardizer(NamedTuple):
         """:meth:`forward`, with values beyond ``bound`` deviations held at the bound, and
         those of features constant in training at their training value: the network never
         learnt what such a feature's change means (a held-out object's asymmetry, where every
-        training shape was symmetric, came to 220 deviations, and the edge's contacts were
-        drawn a metre off). Within the bound it is :meth:`forward` exactly."""
+        training shape is symmetric, can lie hundreds of deviations out and send the drawn
+        contacts far off the object). Within the bound it is :meth:`forward` exactly."""
         z = self.forward(x)
         constant = jnp.asarray(self.std) <= STD_FLOOR * (1 + 1e-6)
         held = jnp.where(constant, 0.0, jnp.clip(z, -bound, bound))

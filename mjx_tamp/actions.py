@@ -50,23 +50,24 @@ class Motion:
     lift: float = 0.10
     release_gap: float = 0.01
     backoff: float = 0.03
-    # A gripper push ends by going back this far along its line: the fingers left on what they
-    # pushed made the empty hand seem to prop it up (51 of 64 rolled-out edge pushes of the
-    # plate failed so, with the plate moved as it should).
+    # A gripper push ends by going back this far along its line: fingers left on what they
+    # pushed make the empty hand seem to prop it up, and the push fails its check even with the
+    # object moved as it should.
     push_retreat: float = 0.03
     # A held tool's push ends by going back along its line to where it began, at the free-motion
-    # speed: a poke left the stick in the tunnel, and from there every placement of it failed
-    # the straight path check (the poke_slope_blocker composition lost 5 of 12 tries so).
+    # speed: otherwise a poke leaves the stick in the tunnel, from where no placement of it
+    # passes the straight path check.
     tool_retreat: bool = True
     path_waypoints: int = 8
     path_resolution: float = 0.05  # rad of the largest joint change between collision checks
     push: PushConfig = PushConfig()
-    # The seed first, then 8 restarts for its misses: 8 reached all of 1024 random reachable
-    # targets that the seed missed, and in planning ~87% of the misses are unreachable anyway
-    # (every restart of theirs is wasted), so 16 cost twice as much for nothing measurable.
+    # The seed first, then 8 restarts for its misses: 8 suffice for the reachable targets the
+    # seed misses, and in planning most misses are unreachable anyway (every restart of theirs
+    # is wasted), so more restarts cost time for nothing.
     ik: IKConfig = IKConfig(restarts=8)
     # Configurations near one already solved (pre-grasp, lift, retreat, push waypoints) start
-    # from it and use the seed alone: in an edge solve the second restart reached 0 of 19,452.
+    # from it and use the seed alone: where that seed misses, another restart practically
+    # never succeeds.
     follow_ik: IKConfig = IKConfig(restarts=1, iterations=30)
 
 

@@ -208,7 +208,7 @@ def film_framing(where: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, floa
     knocked off the table would otherwise shrink everything else), or ``start`` where none is
     usable. A rollout that blew up, or knocked the object off the table (it falls through the
     drawn floor, :data:`~mjx_tamp.sim.scene.FLOOR_Z`), shows as it can: framed on it, the camera
-    looked at the sky below the floor."""
+    would look at the sky below the floor."""
     where = np.asarray(where, np.float64)
     where = where[np.isfinite(where).all(1) & (where[:, 2] > FLOOR_Z)]
     if not len(where):
@@ -223,8 +223,8 @@ def render_probe(planner: Planner, step: StepProbe, path: str | Path, show: int 
     """A PNG with one row per rolled-out candidate of ``step`` (the first ``show``): ``frames``
     frames of its rollout, re-simulated natively, labelled with the outcome. The camera looks
     at the middle of where the step's object went in the shown rollouts, from far enough to
-    see all of it: from its start alone, a plate carried 45 cm to center_of_mass's block left
-    the picture."""
+    see all of it: framed on its start alone, a plate carried 45 cm to center_of_mass's block
+    leaves the picture."""
     from PIL import Image, ImageDraw, ImageFont
 
     from mjx_tamp.render import Renderer, save_png

@@ -8,8 +8,8 @@ both backends roll it out (its program padded to the environment's longest, so o
 serves the environment) and must agree on the failure reason, on the end positions of all objects
 within :data:`POS_TOL`, and on the contact-mode atoms.
 
-Measured (2026-12-15): the largest difference is the edge push (16 mm: the plate slides 20 cm
-over the table in float32 vs float64), every other step within 6 mm.
+The edge push differs most (the plate slides 20 cm over the table, float32 against float64):
+it is what :data:`POS_TOL` leaves room for.
 """
 
 import dataclasses

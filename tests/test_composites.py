@@ -111,8 +111,8 @@ def test_the_search_over_six_mechanisms_finds_the_composition(name, problems, in
 @pytest.mark.parametrize("learned", [False, True])
 def test_one_skeleton_carries_every_mechanism_with_its_steps(problems, initial, learned):
     # the poke's push out of the tunnel and the hook's pull are the same basis steps: with
-    # learned samplers the composition's tries take both (the search once listed them as two
-    # skeletons, and reached the poke's 25th); with generic ones they are one and the same
+    # learned samplers the composition's tries take both, as variants of one skeleton (not two
+    # skeletons far apart in the search's order); with generic ones they are one and the same
     name = "poke_slope_blocker"
     p = problems[name]
     gen, table, ops = _compositions(p, mechanism_macros(name, learned=learned)[0],
@@ -171,8 +171,8 @@ def test_a_composite_is_solved_with_learned_mechanisms_and_replays(name, problem
     result = Planner(p.scene, CONFIG, samplers).solve(p.state, p.goal, macros)
     assert result.success, result.message
     assert [s.op for s in result.steps] == EXPECTED[name], result.skeleton
-    # first tried at the first or second try, before the skeletons whose learned steps meet
-    # objects their samplers never saw (poke_slope_blocker's came 8th)
+    # found at the first or second try, before the skeletons whose learned steps meet
+    # objects their samplers never saw
     assert result.skeletons_tried.index(result.skeleton) <= 1, result.skeletons_tried
     learned = {s.sampler for s in result.steps} - {"generic"}
     assert learned, "some step drew from a learned sampler"

@@ -262,7 +262,8 @@ def test_lever_flat_weights_start_over_the_edge_at_rest_and_graspable_only_there
         shape = problem.scene.shape(weight)
         assert 0.009 < EDGE_Y - (pos + r.apply(shape.mass_properties[1]))[1] < 0.021
         assert (r.apply(shape.mesh.vertices) + pos)[:, 1].max() - EDGE_Y > 0.02
-        # (the edge contact chatters: speeds up to 4 cm/s, displacements under 0.2 mm)
+        # (the edge contact chatters: the weight never quite stops but barely moves, so the
+        # check is on its displacement, not its speed)
         end, r_end = pose_of(problem, simulate(problem, qpos.copy(), 2.0).qpos, weight)
         assert np.abs(end - pos).max() < 0.002
         assert (r_end * r.inv()).magnitude() < np.deg2rad(2.0)
@@ -281,8 +282,8 @@ def test_lever_flat_weights_start_over_the_edge_at_rest_and_graspable_only_there
 def test_edge_lever_flat_weight_on_far_end_tips_the_guided_board(weight):
     """edge_lever's flat weights lie on the board between its guides (not on them), and tip it
     onto the stop far enough for the hand, also turned by 0.3 rad; the guides leave the lifted
-    near end graspable (15-31 of 1,024 generic grasps valid, against 35-70 for the unguided
-    board; 2-4 when a kerb stood before the near end)."""
+    near end graspable (fewer of its generic grasps are valid than for the unguided board, but
+    IK reaches enough of them)."""
     states = []
     for seed, turn in ((0, 0.0), (1, 0.3)):
         problem = envs.make("edge_lever", weight, seed)
@@ -546,8 +547,8 @@ def test_center_of_mass_document_is_held_by_its_edge_and_lifted():
 
 
 def test_center_of_mass_stand_is_tall_enough_for_a_vertical_grasp_of_the_document():
-    """The hand spans 10 cm below a vertical grasp: on a 10 cm stand none of the sampler's
-    grasps of the document cleared the table (0 of 2,048)."""
+    """The hand spans 10 cm below a vertical grasp: on a 10 cm stand no grasp of the document
+    clears the table, on the 12 cm one the sampler finds some."""
     problem = envs.make("center_of_mass", "document", 0)
     states = State(problem.state.qpos[None], problem.state.qvel[None])
     valid = np.asarray(grasp_object(jax.random.PRNGKey(0), problem.scene, "document", states,

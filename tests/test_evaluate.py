@@ -106,10 +106,11 @@ def test_the_ratio_comes_with_a_paired_bootstrap_interval():
 
 
 def test_the_floor_is_what_a_solve_spends_when_every_rollout_succeeds():
-    """Measured medians of the learned center_of_mass (2 steps) sat at these: 16 at 8
+    """Where a precise sampler's median sits: for 2 steps (center_of_mass), 16 at 8
     particles (each step's first round of 8 holds the 2 survivors a step needs), 4 at a first
     batch of 1 (rounds of 1 and 2 for the first step, 1 for the last), 2 at a first batch of 1
-    and 1 survivor. slope_blocker's 4 steps at a first batch of 2 and 2 survivors: 2 a step."""
+    and 1 survivor; for 4 steps (slope_blocker) at a first batch of 2 and 2 survivors, 2 a
+    step."""
     assert evaluate.floor_samples(2, 8) == 16
     assert evaluate.floor_samples(2, 8, first_batch=1) == 4
     assert evaluate.floor_samples(2, 8, first_batch=1, survivors=1) == 2
@@ -125,9 +126,8 @@ def test_the_floor_is_what_a_solve_spends_when_every_rollout_succeeds():
 
 @pytest.mark.slow
 def test_an_evaluation_is_written_beside_the_same_weights(tmp_path):
-    """The shipped center_of_mass on one validation seed per object: every instance solved
-    (its held-out record is 60 of 60), the report in the copy's meta.json, the weights and the
-    macro unchanged."""
+    """The shipped center_of_mass on one validation seed per object: every instance solved,
+    the report in the copy's meta.json, the weights and the macro unchanged."""
     src = default_checkpoint("center_of_mass")
     out = tmp_path / "ck"
     report = evaluate.evaluate_checkpoint(src, "center_of_mass", seeds=1, out=out,

@@ -106,7 +106,7 @@ def test_feature_spec_is_versioned():
     assert v2["context_dim"]["placement"] == 58 and FeatureSpec.from_dict(v2).version == 2
     with pytest.raises(CheckpointError):
         FeatureSpec.from_dict({**v2, "context_dim": d["context_dim"]})
-    old = FeatureSpec(version=1).to_dict()  # the shipped checkpoints of session 22 and before
+    old = FeatureSpec(version=1).to_dict()  # the first version, still read: no push length
     assert old["param_dim"]["contact"] == 12 and FeatureSpec.from_dict(old).version == 1
     with pytest.raises(CheckpointError):
         FeatureSpec.from_dict({**old, "param_dim": d["param_dim"]})
@@ -301,7 +301,7 @@ def test_a_learned_push_runs_along_the_side_it_touches():
     the vertical as a learned draw can be: decoded, each push runs along the inward normal of
     the side nearest its direction (at most half a side's 22.5 degrees off it), and the tool
     touches where that line passes the plate's middle within a side's width. As drawn, the
-    lines passed it 5 cm off at the median, and such pushes slid along the rim."""
+    lines pass it centimetres off, and such pushes slide along the rim."""
     from mjx_tamp.geometry import Pose
     from mjx_tamp.samplers import checks, contact
 
@@ -351,9 +351,9 @@ def test_a_learned_push_runs_along_the_side_it_touches():
 
 def test_a_placement_centred_on_a_small_support_rests_on_it():
     """Drawn flat over center_of_mass's 4 cm block, each object is lowered onto the block's
-    top. The decoder once took the held object's lowest point overall, a corner of the sheet
-    or a point of the plate's rim beside the block, and refused 2,044 of 2,560 learned draws
-    there (the centred ones among them)."""
+    top. Lowered by the held object's lowest point overall instead (a corner of the sheet or a
+    point of the plate's rim beside the block), most draws there would be refused, the centred
+    ones among them."""
     rng = np.random.default_rng(0)
     n = 64
     for obj in ("document", "plate", "calculator"):
@@ -453,7 +453,8 @@ def test_a_push_is_checked_for_a_grasp_by_the_next_steps_own_sampler():
     """The planner keeps a push's end state only if the object it must leave graspable has a
     grasp passing the cheap checks. When the next step grasps it with a learned sampler, that
     sampler's draws count too: 16 plates overhanging the edge by 4 cm then pass 15 or more,
-    where 32 generic draws each, valid a few times in a hundred there, passed 4."""
+    more than with the generic draws alone, which are valid only a few times in a hundred
+    there."""
     from envs.edge import EDGE_Y
     from learn.library import mechanism_macros
     from mjx_tamp.planner import Planner, PlannerConfig

@@ -216,10 +216,10 @@ def test_training_refuses_bad_data():
     ("center_of_mass", ["grasp", "place"]),
     ("slope_blocker", ["grasp", "place", "grasp", "place"])])
 def test_shipped_checkpoints_have_a_learned_sampler_for_every_step(mechanism, schemas):
-    """The hook's pull and the edge's grasp were left to the generic samplers while self-play
-    kept fewer than 10 successes of them, and slope_blocker's first three steps were fit on step
-    successes (its winners were below the bound of 40 then); a retrain that loses any step's
-    model, or fits one on anything but goal-reaching samples, fails here. A step plans with its
+    """Every step has a model fit on goal-reaching samples: a retrain that loses a step's
+    model (self-play can keep too few successes of a hard step, such as the hook's pull or the
+    edge's grasp), or fits one on step successes (where winners fall below
+    learn.train.MIN_WINNERS), fails here. A step plans with its
     model unless the checkpoint's evaluation on validation seeds put it back on the generic
     sampler (learn.evaluate.select_steps), which meta.json then records."""
     from learn.train import default_checkpoint, load_mechanism

@@ -513,8 +513,9 @@ def test_box_separation_agrees_with_mujoco():
 @pytest.mark.parametrize("variant", envs.variants("edge"))
 def test_gripper_pushes_thin_edge_objects_with_its_fingertips(variant):
     """C with the gripper as the tool on the edge env's flat objects (3-16 mm thick): valid
-    contacts are common (>= 1 %; 0-0.7 % when the hand's surface dominated the draws), satisfy
-    the definition, touch the object low with the fingers, and keep the hand above the table."""
+    contacts are common (>= 1 %: p1 is drawn mostly on the fingertips, not over the hand's large
+    surface), satisfy the definition, touch the object low with the fingers, and keep the hand
+    above the table."""
     problem = envs.make("edge", variant, seed=0)
     states = State(np.repeat(problem.state.qpos[None], B, 0), np.zeros((B, problem.scene.nv)))
     s = contact.contact_object(jax.random.PRNGKey(0), problem.scene, "gripper", variant,
@@ -544,9 +545,8 @@ def test_gripper_pushes_thin_edge_objects_with_its_fingertips(variant):
 def test_held_tools_poke_through_the_tunnel_mouths(variant):
     """C with a held tool on the cube inside the poke env's tunnel: drawing half of p1 on the
     tool's tips and p2 only where the tool fits beside the target makes valid contacts common
-    (measured at seed 0: stick 19.9 %, spatula 6.1 %, spoon 5.3 %; with p1 uniform and no
-    free-side test 1.0 %, 0.4 %, 0.8 %), and every valid one satisfies the definition and
-    pushes along the tunnel, the only way in."""
+    (with p1 uniform and no free-side test they are several times rarer), and every valid one
+    satisfies the definition and pushes along the tunnel, the only way in."""
     problem = envs.make("poke", variant, seed=0)
     states = State(np.repeat(problem.state.qpos[None], B, 0), np.zeros((B, problem.scene.nv)))
     s = contact.contact_object(jax.random.PRNGKey(0), problem.scene, variant, "target", "table",

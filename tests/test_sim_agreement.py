@@ -5,9 +5,9 @@ two trajectories agree within 3 mm.
 Both use the model the rollouts use (:func:`mjx_tamp.sim.rollout.mjx_model` with the default
 :class:`~mjx_tamp.sim.rollout.SimSettings`, i.e. the scene's own solver and contact settings).
 MJX runs one AOT-compiled ``lax.scan`` of
-``mjx.step`` per variant with the model as a closure constant (as a jit argument, a plain
-unbatched step costs ~30 ms instead of ~0.5 ms here; stepping ``jax.jit(mjx.step)(mx, d)`` from
-Python ~0.8 s a call). The first variant of each environment is compared in every run; the
+``mjx.step`` per variant with the model as a closure constant (as a jit argument a plain
+unbatched step costs far more, and stepping ``jax.jit(mjx.step)(mx, d)`` from Python more
+still). The first variant of each environment is compared in every run; the
 others are checked natively and for MJX model conversion, and their MJX trajectories only with
 ``MJX_TAMP_ALL_VARIANTS=1``. Per-variant compile time and one-step costs are printed
 (``pytest -s``).
@@ -32,10 +32,9 @@ AGREE_MM = 3.0
 
 @pytest.fixture(autouse=True, scope="module")
 def _no_cache_writes():
-    """These whole-second MJX scans stay out of the persistent compilation cache: in two full
-    suite runs (jaxlib 0.9.2, 2026-12-15) the process segfaulted inside the cache while
-    deserialising (warm cache) and serialising (cold cache) one of them; alone, and after the
-    self-play test, they passed."""
+    """These whole-second MJX scans stay out of the persistent compilation cache: in a full
+    suite run jaxlib 0.9.2 can segfault inside the cache while deserialising (warm cache) or
+    serialising (cold cache) one of them."""
     from mjx_tamp.sim.cache import not_written
 
     with not_written():
@@ -73,7 +72,7 @@ def check_variant(env: str, variant: str) -> None:
     dx = mjx.make_data(mx).replace(qpos=np.asarray(p.state.qpos, np.float32),
                                    ctrl=_ctrl(sc).astype(np.float32))
 
-    def run(d):  # the model as a closure constant: as a jit argument each step costs 60x more
+    def run(d):  # the model as a closure constant: as a jit argument each step costs far more
         def body(d, _):
             d = mjx.step(mx, d)
             return d, d.qpos[adr]
@@ -106,7 +105,7 @@ def test_first_variant_rests_and_agrees(env):
 @pytest.mark.parametrize("env,variant", [c for c in CASES if FIRST[c[0]] != c[1]])
 def test_every_other_variant_compiles_for_mjx_and_rests(env, variant):
     """The other variants: MJX accepts the model and native MuJoCo keeps it at rest. Their MJX
-    trajectories (one 20-50 s compile each on this CPU) are compared by the slow test below."""
+    trajectories (a long MJX compile each) are compared by the slow test below."""
     p = envs.make(env, variant, 0)
     mx = mjx_model(p.scene, SimSettings())
     assert mx.ngeom == p.scene.model.ngeom

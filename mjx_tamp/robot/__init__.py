@@ -25,7 +25,7 @@ __all__ = [
 ]
 
 # isort: split
-# Batched IK, collision checking and BiRRT (issue 4).
+# Batched IK, collision checking and BiRRT.
 from mjx_tamp.robot.birrt import BiRRTConfig, MotionPlan, PlanStatus, plan_birrt, resample, shortcut
 from mjx_tamp.robot.collision import CollisionChecker, collision_scene, make_checker
 from mjx_tamp.robot.ik import IKConfig, IKResult, fk, fk_pose, jacobian, solve_ik

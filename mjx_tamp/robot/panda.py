@@ -50,13 +50,12 @@ SQUEEZE = 0.03  # how far past the closed stop a closing finger aims (m): ~30 N 
 N_ARM = 7
 REACH = 0.80
 """Horizontal distance (m) from the base within which IK finds a top-down hand pose at table
-height, in some heading (measured: found at 0.80 m, none at 0.825 m; ``tests/test_ik.py``
-checks 0.78 and 0.85)."""
+height, in some heading (``tests/test_ik.py`` checks a pose on either side of it)."""
 SHOULDER_Z = 0.333
 """Height (m) of joint 2's axis above the base: the shoulder the arm's span is measured from."""
 SPAN = 0.95
-"""No TCP pose lies farther than this (m) from the shoulder (the farthest over the joint limits,
-by L-BFGS from 30 random starts: 0.947 m), so IK is not tried beyond it."""
+"""No TCP pose lies farther than this (m) from the shoulder (the arm's farthest reach over the
+joint limits, with a little margin), so IK is not tried beyond it."""
 LINK_RADIUS = 0.055
 LINK_MASSES = (2.7, 2.7, 2.5, 2.5, 2.6, 1.5, 0.5)  # kg, links 1-7 (approximate)
 

@@ -211,8 +211,8 @@ def hull_planes(shape: Shape, faces: int = HULL_FACES) -> Array:
 def distinct_faces(planes: Array) -> Array:
     """:func:`hull_planes`' ``planes`` (P, F, 4) cut to the most faces any piece has: each
     piece's own planes come first and the padding repeats them, so the cut changes no top or
-    bottom. The learned placement decoder's first-touch search over a whole cloud ran
-    3.6-4.1x faster on them (``benchmarks/placement_decode.py``)."""
+    bottom. Fewer planes make the learned placement decoder's first-touch search over a whole
+    cloud cheaper (``benchmarks/placement_decode.py`` times it)."""
     eq = np.asarray(planes)
     return jnp.asarray(eq[:, :max(len(np.unique(piece, axis=0)) for piece in eq)])
 
@@ -251,7 +251,8 @@ def shape_cloud(shape: Shape, n: int = CLOUD_POINTS, seed: int = 0) -> SurfaceCl
 
 REST_MIN_PROBABILITY = 0.01
 """A resting face counts when at least this share of random drops ends on it (trimesh's
-quasi-static estimate): a plate's two faces get 47% each, each of its 16 rim facets 0.4%."""
+quasi-static estimate): a plate's two flat faces get nearly all drops, each of its rim facets
+far less than this share."""
 REST_FACES = 8
 """Resting faces kept per shape (the likeliest), padded by repeating, so that shapes share
 compiled code."""

@@ -14,8 +14,8 @@ Sampling (it changes how often candidates are valid, not the definition): p2 is 
 the target points that can pass the perpendicularity test. A held tool: p1 on its surface, half
 of the draws among its tips (the points facing along its longest principal axis: a stick pokes
 with its end, a hook pulls with the inside of its crook; uniform draws put few p1 there, yet
-18 of the 20 valid poke contacts of 1536 lay within 1 cm of the stick's end), the turn about
-n2w uniform; and p2 only where the tool fits: the segment out along n2w, PROBE_FRACTION of the
+nearly every valid poke contact lies within 1 cm of the stick's end), the turn about n2w
+uniform; and p2 only where the tool fits: the segment out along n2w, PROBE_FRACTION of the
 tool's thinnest extent long, enters no obstacle (a side of the target facing a wall 1 cm away
 cannot be touched by a 2 cm stick). The gripper: p1 on the closed fingers (mostly their last
 :data:`bodies.TIP_BAND`: fingertip, outer faces, sides; the hand is too high to push anything

@@ -4,8 +4,8 @@ Compiling one MJX rollout costs seconds to tens of seconds on a CPU; the cache k
 executables on disk so the next process reuses them. The directory is ``$MJX_TAMP_JAX_CACHE``
 when set (``off`` disables the cache), else ``$XDG_CACHE_HOME/mjx_tamp/jax`` (``~/.cache/...``),
 in a subdirectory per host CPU: JAX's cache key leaves out the CPU's features, and a home
-directory carried to another machine loaded executables compiled for instructions its CPU lacks
-(XLA warns that they may raise SIGILL).
+directory carried to another machine would load executables compiled for instructions its CPU
+lacks (XLA warns that they may raise SIGILL).
 """
 
 from __future__ import annotations
@@ -67,9 +67,9 @@ def enable_compilation_cache() -> Path | None:
 @contextlib.contextmanager
 def not_written():
     """Compiles inside are not written to the persistent cache (their compile time is below
-    the raised minimum). Serialising MJX executables segfaulted inside jaxlib 0.9.2
-    (``executable.serialize()`` in ``put_executable_and_time``) in cold-cache full test runs;
-    the rollout module keeps its compiled functions in memory for the process instead."""
+    the raised minimum). Serialising MJX executables can segfault inside jaxlib 0.9.2
+    (``executable.serialize()`` in ``put_executable_and_time``) when the cache is cold; the
+    rollout module keeps its compiled functions in memory for the process instead."""
     import jax
 
     old = jax.config.jax_persistent_cache_min_compile_time_secs

@@ -35,9 +35,9 @@ class SimOptions:
     """Solver settings, chosen for MJX's cost (see README, "Simulation settings").
 
     MJX always runs the full iteration count, so a few Newton iterations with a short line
-    search are far cheaper than the defaults (100, 50); 10 / 10 is the fewest measured to keep
-    contact onsets clean (at 4 / 8 a pushed stick spun up to 70 rad/s on first contact, and a
-    cube stacked against the slope's blocker was launched).
+    search are far cheaper than the defaults (100, 50); 10 / 10 keep contact onsets clean,
+    where fewer do not (a pushed stick spins up on first contact, and a cube stacked against the
+    slope's blocker is launched).
     """
 
     timestep: float = 0.005
@@ -46,7 +46,8 @@ class SimOptions:
     integrator: str = "implicitfast"
     cone: str = "pyramidal"
     # MJX keeps at most this many contacts per contact-dimension group of the whole scene (not
-    # per geom pair); any cap dropped resting contacts here (objects sank 6 mm), so none (-1).
+    # per geom pair); any cap drops resting contacts in these scenes (objects sink into their
+    # supports), so none (-1).
     max_contact_points: int = -1
     impratio: float = 1.0
 

@@ -285,9 +285,9 @@ def macro_parts(macro: Macro, basis: Mapping[str, Schema]) -> list[Macro]:
     entered with the weight already in hand). Each is a macro with the same step samplers.
     A suffix also needs what its prefix put where (its ``on`` effects): the demonstration, and
     the training of its samplers, showed it only there. Without that, slope_blocker's last
-    step alone stood in for placing poke_slope_blocker's cube on a slope with no blocker on
-    it, as a variant of four of the seven skeletons tried before the composition; such a
-    placement, tried after the cube was out of the tunnel, spent 384 rollouts, none kept.
+    step alone would stand in for placing poke_slope_blocker's cube on a slope with no blocker
+    on it: such a placement never holds (the cube slides off), and skeletons built on it only
+    spend rollouts.
     """
     out = []
     n = len(macro.steps)
