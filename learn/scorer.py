@@ -10,6 +10,7 @@ highest first (:meth:`mjx_tamp.actions.Proposer.propose`).
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any, NamedTuple
 
 import flax.linen as nn
@@ -19,6 +20,7 @@ import numpy as np
 import optax
 
 from learn.training import Standardizer, TrainConfig, early_stopping, reach
+from mjx_tamp.batching import bucket_size, pad_rows
 from mjx_tamp.errors import ConfigError
 
 MIN_EACH = 10
@@ -172,5 +174,15 @@ def score(fitted: FittedScorer, context: np.ndarray, params: np.ndarray) -> np.n
     """Success logits (B,) of (context (B, C), params (B, P)); inputs beyond the training
     data's reach are held at its bound (:meth:`Standardizer.bounded`)."""
     x = np.concatenate([np.asarray(context, np.float32), np.asarray(params, np.float32)], -1)
-    z = fitted.norm.bounded(jnp.asarray(x), reach(fitted.metrics))
-    return np.asarray(Classifier(fitted.config).apply(fitted.params, z), np.float64)
+    b = len(x)
+    logits = _score(fitted.config, fitted.params, fitted.norm, reach(fitted.metrics),
+                    pad_rows(x, bucket_size(b)))
+    return np.asarray(logits, np.float64)[:b]
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def _score(config: ScorerConfig, params, norm: Standardizer, bound: float, x: jax.Array
+           ) -> jax.Array:
+    """Success logits of standardised-and-bounded rows ``x`` (B, C + P): one program per
+    model and bucket of rows."""
+    return Classifier(config).apply(params, norm.bounded(x, bound))

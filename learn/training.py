@@ -8,6 +8,7 @@ epochs, returning the best parameters. Everything is deterministic from the seed
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any, NamedTuple
 
 import jax
@@ -16,6 +17,7 @@ import numpy as np
 import optax
 
 from learn import mdn
+from mjx_tamp.batching import bucket_size, pad_rows
 from mjx_tamp.errors import ConfigError
 
 
@@ -168,11 +170,25 @@ def reach(metrics: dict) -> float:
 
 def sample(fitted: Fitted, key: jax.Array, context: np.ndarray, temperature: float = 1.0
            ) -> jax.Array:
-    """Draws one parameter vector (B, P) per context row (B, C), in the data's units."""
-    net = mdn.MDN(fitted.config)
-    cz = context_z(fitted, context)
-    z = mdn.sample(key, net.apply(fitted.params, cz), temperature)
-    return fitted.param_norm.inverse(z)
+    """Draws one parameter vector (B, P) per context row (B, C), in the data's units.
+
+    One jitted program per model and bucket of rows (:func:`mjx_tamp.batching.bucket_size`):
+    the rows are padded to the bucket and the draws of the padding dropped."""
+    context = np.asarray(context, np.float32).reshape(len(context), -1)
+    b = len(context)
+    rows = pad_rows(context, bucket_size(b))
+    z = _sample(fitted.config, float(temperature), fitted.params, fitted.context_norm,
+                fitted.param_norm, reach(fitted.metrics), key, rows)
+    return z[:b]
+
+
+@functools.partial(jax.jit, static_argnames=("config", "temperature"))
+def _sample(config: mdn.MDNConfig, temperature: float, params, context_norm: Standardizer,
+            param_norm: Standardizer, bound: float, key: jax.Array, context: jax.Array
+            ) -> jax.Array:
+    cz = context_norm.bounded(context, bound)
+    z = mdn.sample(key, mdn.MDN(config).apply(params, cz), temperature)
+    return param_norm.inverse(z)
 
 
 def log_likelihood(fitted: Fitted, context: np.ndarray, params: np.ndarray) -> jax.Array:

@@ -5,6 +5,9 @@ import os
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
 os.environ.setdefault("MUJOCO_GL", "egl")
+# XLA logs a warning per executable loaded from the persistent cache (CPU tuning flags it
+# cannot verify); it must be silenced before JAX loads XLA
+os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
 import jax  # noqa: E402
 

@@ -25,8 +25,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_tamp.batching import bucket_size
 from mjx_tamp.errors import ConfigError, ParameterError
-from mjx_tamp.geometry.pose import Pose, matrix_to_quat, quat_to_matrix
+from mjx_tamp.geometry.pose import Pose, array_namespace, matrix_to_quat, quat_to_matrix
 from mjx_tamp.robot import panda
 
 Array = jax.Array
@@ -82,14 +83,16 @@ class IKResult(NamedTuple):
 
 
 _DH = jnp.asarray(panda.DH, jnp.float32)
+_DH_NP = np.asarray(panda.DH, np.float32)
 _LO = jnp.asarray(panda.JOINT_LIMITS[:, 0], jnp.float32)
 _HI = jnp.asarray(panda.JOINT_LIMITS[:, 1], jnp.float32)
 
 
 def _dh_matrix(a: Array, d: Array, alpha: Array, theta: Array) -> Array:
     """Modified DH transform (..., 4, 4): RotX(alpha) TransX(a) RotZ(theta) TransZ(d)."""
-    ca, sa, ct, st = jnp.cos(alpha), jnp.sin(alpha), jnp.cos(theta), jnp.sin(theta)
-    z, o = jnp.zeros_like(ct), jnp.ones_like(ct)
+    xp = array_namespace(theta)
+    ca, sa, ct, st = xp.cos(alpha), xp.sin(alpha), xp.cos(theta), xp.sin(theta)
+    z, o = xp.zeros_like(ct), xp.ones_like(ct)
     ca, sa = ca * o, sa * o
     rows = [
         [ct, -st, z, a * o],
@@ -97,28 +100,35 @@ def _dh_matrix(a: Array, d: Array, alpha: Array, theta: Array) -> Array:
         [st * sa, ct * sa, ca, ca * d],
         [z, z, z, o],
     ]
-    return jnp.stack([jnp.stack(r, -1) for r in rows], -2)
+    return xp.stack([xp.stack(r, -1) for r in rows], -2)
 
 
-def _tail() -> Array:
+def _tail(xp=jnp) -> Array:
     ch, sh = np.cos(panda.HAND_YAW), np.sin(panda.HAND_YAW)
-    return jnp.asarray([[ch, -sh, 0, 0], [sh, ch, 0, 0],
-                        [0, 0, 1, panda.FLANGE_D + panda.TCP_OFFSET], [0, 0, 0, 1]], jnp.float32)
+    return xp.asarray([[ch, -sh, 0, 0], [sh, ch, 0, 0],
+                       [0, 0, 1, panda.FLANGE_D + panda.TCP_OFFSET], [0, 0, 0, 1]], xp.float32)
 
 
 def joint_frames(q: Array, base_pos: Array | None = None) -> tuple[Array, Array]:
     """Joint frames (..., 7, 4, 4) (joint i's axis is the z column) and the TCP pose (..., 4, 4),
-    world frame, for joint angles ``q`` (..., 7)."""
-    q = jnp.asarray(q, jnp.float32)
-    mat = jnp.broadcast_to(jnp.eye(4, dtype=jnp.float32), q.shape[:-1] + (4, 4))
+    world frame, for joint angles ``q`` (..., 7). In NumPy for NumPy input (host-side poses
+    compile nothing), in JAX otherwise."""
+    xp = array_namespace(q, base_pos)
+    q = xp.asarray(q, xp.float32)
+    dh = _DH if xp is jnp else _DH_NP
+    mat = xp.broadcast_to(xp.eye(4, dtype=xp.float32), q.shape[:-1] + (4, 4))
     if base_pos is not None:
-        mat = mat.at[..., :3, 3].set(jnp.broadcast_to(jnp.asarray(base_pos, jnp.float32),
-                                                      q.shape[:-1] + (3,)))
+        base = xp.broadcast_to(xp.asarray(base_pos, xp.float32), q.shape[:-1] + (3,))
+        if xp is jnp:
+            mat = mat.at[..., :3, 3].set(base)
+        else:
+            mat = mat.copy()
+            mat[..., :3, 3] = base
     frames = []
     for i in range(panda.N_ARM):
-        mat = mat @ _dh_matrix(_DH[i, 0], _DH[i, 1], _DH[i, 2], q[..., i])
+        mat = mat @ _dh_matrix(dh[i, 0], dh[i, 1], dh[i, 2], q[..., i])
         frames.append(mat)
-    return jnp.stack(frames, -3), mat @ _tail()
+    return xp.stack(frames, -3), mat @ _tail(xp)
 
 
 def fk(q: Array, base_pos: Array | None = None) -> Array:
@@ -252,7 +262,7 @@ def solve_ik(key: Array, target: Pose, q_seed: Array | np.ndarray | None = None,
 def padded_size(b: int, cap: int) -> int:
     """The size to pad ``b`` items to: the next power of two (>= 8), at most ``cap``, so that a
     small batch is not padded to a large one and few shapes are compiled."""
-    return min(cap, max(8, 1 << int(np.ceil(np.log2(max(b, 1))))))
+    return bucket_size(b, cap)
 
 
 def _solve_padded(key: Array, pos: np.ndarray, quat: np.ndarray, seed: np.ndarray,

@@ -19,6 +19,7 @@ import trimesh
 
 from mjx_tamp.errors import UnknownNameError
 from mjx_tamp.geometry import GeomKind, Pose, Shape, SurfaceCloud, box, quat_to_matrix
+from mjx_tamp.geometry.pose import array_namespace
 from mjx_tamp.robot import panda
 from mjx_tamp.sim.scene import GRIPPER, Scene
 
@@ -41,9 +42,10 @@ class Boxes:
 
     def transform(self, pose: Pose) -> Boxes:
         """The boxes moved by ``pose`` (broadcast against the boxes' leading axes)."""
+        xp = array_namespace(pose.pos, pose.quat, self.center)
         r = quat_to_matrix(pose.quat)
         center, rot = pose.apply(self.center), r @ self.rot
-        return Boxes(center, rot, jnp.broadcast_to(self.half, center.shape))
+        return Boxes(center, rot, xp.broadcast_to(self.half, center.shape))
 
 
 def part_boxes(shape: Shape) -> Boxes:
@@ -64,9 +66,8 @@ def part_boxes(shape: Shape) -> Boxes:
         centers.append(mat[:3, :3] @ ((lo + hi) / 2) + mat[:3, 3])
         rots.append(mat[:3, :3])
         halves.append((hi - lo) / 2)
-    return Boxes(jnp.asarray(np.array(centers), jnp.float32),
-                 jnp.asarray(np.array(rots), jnp.float32),
-                 jnp.asarray(np.array(halves), jnp.float32))
+    return Boxes(np.array(centers, np.float32), np.array(rots, np.float32),
+                 np.array(halves, np.float32))
 
 
 def gripper_boxes(width: Array | float = 0.0, open_to: float = panda.FINGER_TRAVEL) -> Boxes:
@@ -279,23 +280,24 @@ def body_cloud(scene: Scene, name: str, n: int = CLOUD_POINTS) -> SurfaceCloud:
 
 
 def body_poses(scene: Scene, name: str, qpos: np.ndarray) -> Pose:
-    """World poses (B,) of body ``name`` for states ``qpos`` (B, nq); the gripper's is the
-    TCP's."""
+    """World poses (B,) of body ``name`` for states ``qpos`` (B, nq), in NumPy float32; the
+    gripper's is the TCP's."""
     check_body(scene, name)
     qpos = np.asarray(qpos, np.float32)
     b = qpos.shape[0]
     if name in scene.object_names:
         pos, quat = scene.object_pose(qpos, name)
-        return Pose(jnp.asarray(pos), jnp.asarray(quat))
+        return Pose(np.asarray(pos, np.float32), np.asarray(quat, np.float32))
     if name == GRIPPER:
         from mjx_tamp.robot.ik import fk_pose
 
-        return fk_pose(jnp.asarray(qpos[:, scene.arm_qpos_adr]), scene.spec.robot_base)
+        return fk_pose(qpos[:, scene.arm_qpos_adr], scene.spec.robot_base)
     if name == "table":
-        return Pose.identity((b,))
+        return Pose(np.zeros((b, 3), np.float32),
+                    np.tile(np.array([1.0, 0.0, 0.0, 0.0], np.float32), (b, 1)))
     fix = next(p for p in scene.spec.fixtures if p.name == name)
-    return Pose(jnp.broadcast_to(jnp.asarray(fix.pos, jnp.float32), (b, 3)),
-                jnp.broadcast_to(jnp.asarray(fix.quat, jnp.float32), (b, 4)))
+    return Pose(np.tile(np.asarray(fix.pos, np.float32), (b, 1)),
+                np.tile(np.asarray(fix.quat, np.float32), (b, 1)))
 
 
 def obstacle_boxes(scene: Scene, qpos: np.ndarray, exclude: tuple[str, ...] = ()) -> Boxes:
@@ -307,7 +309,7 @@ def obstacle_boxes(scene: Scene, qpos: np.ndarray, exclude: tuple[str, ...] = ()
         local = part_boxes(body_shape(scene, name))
         pose = body_poses(scene, name, qpos)
         parts.append(local.transform(Pose(pose.pos[:, None], pose.quat[:, None])))
-    return Boxes(*(jnp.concatenate(x, axis=1) for x in zip(
+    return Boxes(*(np.concatenate(x, axis=1) for x in zip(
         *((p.center, p.rot, p.half) for p in parts), strict=True)))
 
 
