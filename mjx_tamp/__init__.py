@@ -22,13 +22,32 @@ from mjx_tamp.errors import (
 
 __version__ = "0.1.0"
 
+# The planner's names load on first use (PEP 562): importing the package, its errors or its
+# command line does not import JAX.
+_LAZY = {"Planner": "mjx_tamp.planner", "PlannerConfig": "mjx_tamp.planner",
+         "PlanResult": "mjx_tamp.planner", "Solution": "mjx_tamp.solver",
+         "solve": "mjx_tamp.solver"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'mjx_tamp' has no attribute {name!r}")
+
 __all__ = [
     "CheckpointError",
     "ConfigError",
     "MjxTampError",
     "ModelError",
     "ParameterError",
+    "PlanResult",
+    "Planner",
+    "PlannerConfig",
     "PlanningError",
+    "Solution",
     "UnknownNameError",
     "__version__",
+    "solve",
 ]

@@ -22,10 +22,10 @@ Poses: ``g`` is the TCP pose in the grasped object's frame; approach is the TCP'
 from __future__ import annotations
 
 import dataclasses
+import time
 from collections.abc import Mapping
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -77,13 +77,16 @@ class Proposal:
 
     ``call`` holds M samples; ``parent`` (M,) the particle each came from; ``stats`` counts
     drawn / rejected-by-sampler / rejected-by-IK / rejected-by-path candidates; ``values`` the
-    sampled slot values (M, ...) per slot kind, for learning and the plan record.
+    sampled slot values (M, ...) per slot kind, for learning and the plan record; ``times`` the
+    seconds spent drawing (``sample_s``), in IK (``ik_s``, with the builder's pose math) and
+    checking paths (``path_s``).
     """
 
     call: operators.OperatorCall | None
     parent: np.ndarray
     values: dict[str, np.ndarray]
     stats: dict[str, int]
+    times: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 def roles_of(op: GroundOp) -> dict[str, str]:
@@ -106,16 +109,17 @@ def _flat(tree, idx):
 
 
 def _pose_np(p: Pose) -> Pose:
-    return Pose(jnp.asarray(p.pos, jnp.float32), jnp.asarray(p.quat, jnp.float32))
+    """``p`` in NumPy float32: its pose math then runs on the host without compiling."""
+    return Pose(np.asarray(p.pos, np.float32), np.asarray(p.quat, np.float32))
 
 
 def _offset(p: Pose, local: np.ndarray | None = None, world: np.ndarray | None = None) -> Pose:
     """``p`` moved by ``local`` (in its own frame) and then ``world`` (in the world)."""
     pos = p.pos
     if local is not None:
-        pos = pos + p.rotate(jnp.broadcast_to(jnp.asarray(local, jnp.float32), pos.shape))
+        pos = pos + p.rotate(np.broadcast_to(np.asarray(local, np.float32), pos.shape))
     if world is not None:
-        pos = pos + jnp.asarray(world, jnp.float32)
+        pos = pos + np.asarray(world, np.float32)
     return Pose(pos, p.quat)
 
 
@@ -174,11 +178,13 @@ class Proposer:
         roles = roles_of(op)
         sampler = samplers[slot_of(op)]
         k_s, k_ik, k_push = jax.random.split(key, 3)
+        t0 = time.perf_counter()
         samples = counter.draw(sampler, k_s, self.scene, roles, states)
         valid = np.asarray(samples.valid)
         n_states, n_cand = valid.shape
         stats = {"drawn": int(valid.size), "sampler_rejected": int((~valid).sum()),
                  "ik_rejected": 0, "path_rejected": 0}
+        times = {"sample_s": time.perf_counter() - t0, "ik_s": 0.0, "path_s": 0.0}
         flat = np.flatnonzero(valid.reshape(-1))
         if len(flat):  # beyond the arm's span no IK can succeed: not worth an IK slot
             near = self._within_span(op, roles, _flat(samples.params, flat), states,
@@ -192,7 +198,7 @@ class Proposer:
             seed = int(jax.random.randint(k_s, (), 0, 2**30))
             flat = np.sort(np.random.default_rng(seed).choice(flat, width, replace=False))
         if len(flat) == 0:
-            return Proposal(None, flat, {}, stats)
+            return Proposal(None, flat, {}, stats, times)
         # Padded to a power of two (>= 8): few shapes to compile, few duplicates to solve IK for.
         width = ik.padded_size(len(flat), width)
         real = np.arange(width) < len(flat)
@@ -204,27 +210,32 @@ class Proposer:
         params = _flat(samples.params, flat)
         build = {"grasp": self._grasp, "place": self._place,
                  "move-with-contact": self._contact, "push": self._contact}[name]
+        t1 = time.perf_counter()
         call_args, ok, values, allowed = build(k_ik, k_push, op, roles, params, qpos,
                                                       q_now)
+        times["ik_s"] = time.perf_counter() - t1
         ok = ok & real
         stats["ik_rejected"] += int((real & ~ok).sum())
         keep = np.flatnonzero(ok)
         if len(keep) == 0:
-            return Proposal(None, parent[:0], {}, stats)
+            return Proposal(None, parent[:0], {}, stats, times)
         if scored:  # the best first, and paths planned for no more than could be used
             (vals,) = values.values()
             s = np.asarray(sampler.score(self.scene, roles, qpos[keep], vals[keep]), np.float64)
             keep = keep[np.argsort(-np.nan_to_num(s, nan=-np.inf), kind="stable")[:2 * max_out]]
+        t2 = time.perf_counter()
         paths, free = self._paths(qpos[keep], q_now[keep], call_args["first"][keep], allowed,
                                   call_args.get("fingers"))
+        times["path_s"] = time.perf_counter() - t2
         stats["path_rejected"] = int((~free).sum())
         keep = keep[free][:max_out]
         paths = paths[free][:max_out]
         if len(keep) == 0:
-            return Proposal(None, parent[:0], {}, stats)
+            return Proposal(None, parent[:0], {}, stats, times)
         start = State(qpos[keep], qvel[keep])
         call = call_args["make"](start, paths, keep)
-        return Proposal(call, parent[keep], {k: v[keep] for k, v in values.items()}, stats)
+        return Proposal(call, parent[keep], {k: v[keep] for k, v in values.items()}, stats,
+                        times)
 
     def graspable(self, key: jax.Array, state: State, objects, sampler: Sampler,
                   particles: int = 64) -> tuple[str, ...]:
@@ -295,9 +306,9 @@ class Proposer:
 
     def _grasp(self, k_ik, _k, op, roles, params, qpos, q_now):
         obj = roles["object"]
-        g = Pose(jnp.asarray(params.tcp.pos), jnp.asarray(params.tcp.quat))
+        g = _pose_np(params.tcp)
         pos, quat = self.scene.object_pose(qpos, obj)
-        tcp = Pose(jnp.asarray(pos, jnp.float32), jnp.asarray(quat, jnp.float32)) @ g
+        tcp = Pose(np.asarray(pos, np.float32), np.asarray(quat, np.float32)) @ g
         m = self.motion
         k1, k2, k3 = jax.random.split(k_ik, 3)
         q_g, ok_g = self._ik(k1, tcp, q_now)
@@ -318,15 +329,15 @@ class Proposer:
 
     def _held_grasp(self, qpos, q_now, obj) -> Pose:
         """The TCP pose in ``obj``'s frame for each state (the current grasp)."""
-        tcp = ik.fk_pose(jnp.asarray(q_now, jnp.float32), self.scene.spec.robot_base)
+        tcp = ik.fk_pose(np.asarray(q_now, np.float32), self.scene.spec.robot_base)
         pos, quat = self.scene.object_pose(qpos, obj)
-        return Pose(jnp.asarray(pos, jnp.float32), jnp.asarray(quat, jnp.float32)).inverse() @ tcp
+        return Pose(np.asarray(pos, np.float32), np.asarray(quat, np.float32)).inverse() @ tcp
 
     def _place(self, k_ik, _k, op, roles, params, qpos, q_now):
         obj = roles["object"]
         m = self.motion
         g = self._held_grasp(qpos, q_now, obj)
-        world = Pose(jnp.asarray(params.world.pos), jnp.asarray(params.world.quat))
+        world = _pose_np(params.world)
         tcp = _offset(world, world=np.array([0, 0, m.release_gap])) @ g
         k1, k2, k3 = jax.random.split(k_ik, 3)
         q_rel, ok_r = self._ik(k1, tcp, q_now)
@@ -345,7 +356,7 @@ class Proposer:
     def _contact(self, k_ik, k_push, op, roles, params, qpos, q_now):
         tool, target = roles["tool"], roles["target"]
         m = self.motion
-        world = Pose(jnp.asarray(params.world.pos), jnp.asarray(params.world.quat))
+        world = _pose_np(params.world)
         direction = -np.asarray(params.n2_world, np.float64)
         direction /= np.linalg.norm(direction, axis=-1, keepdims=True)
         tcp = world if tool == GRIPPER else world @ self._held_grasp(qpos, q_now, tool)

@@ -24,6 +24,7 @@ import dataclasses
 import enum
 import logging
 import time
+from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 
 import jax
@@ -182,6 +183,10 @@ class OpStats:
     failed_runs: int = 0  # runs that passed nothing from their start states, then backtracked
     propose_s: float = 0.0
     rollout_s: float = 0.0
+    sample_s: float = 0.0  # parts of propose_s: drawing candidates, IK, path checks
+    ik_s: float = 0.0
+    path_s: float = 0.0
+    effects_s: float = 0.0  # checking rolled-out states: effects, goal, graspable
 
 
 @dataclasses.dataclass
@@ -198,6 +203,23 @@ class PlanResult:
     rolled_out: int
     wall_s: float
     success_ids: list[int] = dataclasses.field(default_factory=list)
+
+    def seconds(self, field: str) -> float:
+        """An :class:`OpStats` time field (``rollout_s``, ``ik_s``, ...) summed over every
+        operator of every try."""
+        return sum(getattr(o, field) for sk in self.accounting for o in sk)
+
+    def blocking_step(self) -> tuple[str, int, list[str]] | None:
+        """Where the tries stopped most often: (the operator that passed nothing, how many
+        tries it stopped, the skeleton of the last such try); None without a try that
+        stopped at an operator."""
+        stops = [(acc[-1].op, names) for acc, names in zip(self.accounting,
+                                                             self.skeletons_tried, strict=False)
+                 if acc and acc[-1].survived == 0]
+        if not stops:
+            return None
+        op, count = Counter(op for op, _ in stops).most_common(1)[0]
+        return op, count, next(names for o, names in reversed(stops) if o == op)
 
     def to_json(self) -> dict:
         return {
@@ -216,6 +238,8 @@ class PlanResult:
             "sampler_counts": self.sampler_counts,
             "rolled_out": self.rolled_out,
             "wall_s": round(self.wall_s, 3),
+            "blocking_step": (None if (blk := self.blocking_step()) is None else
+                              {"op": blk[0], "tries": blk[1], "skeleton": blk[2]}),
         }
 
 
@@ -536,6 +560,7 @@ class Planner:
         counter = SampleCounter()
         key = jax.random.PRNGKey(cfg.seed)
         tried: list[list[str]] = []
+        try_skeleton: list[int] = []  # per try, the index of its skeleton among those found
         accounting: list[list[OpStats]] = []
         rolled = 0
         failure = Failure.NO_SKELETON
@@ -590,6 +615,7 @@ class Planner:
             j += 1
             names = [str(o) for o in skel]
             tried.append(names)
+            try_skeleton.append(i)
             if progress:
                 which = f", variant {v + 1} of {len(variants)}" if len(variants) > 1 else ""
                 progress(f"skeleton {i + 1} (try {len(tried)}{which}): {' -> '.join(names)}")
@@ -614,9 +640,12 @@ class Planner:
                 failure = Failure.TIMEOUT
                 break
         msg = failure.value
-        if tried and accounting and accounting[-1]:
-            last = accounting[-1][-1]
-            msg += f" (last: skeleton {len(tried)}, {_survival(last)})"
+        if tried:
+            msg += (f" after {len(tried)} tr{'y' if len(tried) == 1 else 'ies'} of "
+                    f"{len(set(try_skeleton))} skeleton{'s' * (len(set(try_skeleton)) != 1)}")
+            if accounting[-1]:
+                msg += (f" (last: skeleton {try_skeleton[-1] + 1}, try {len(tried)}, "
+                        f"{_survival(accounting[-1][-1])})")
         return PlanResult(False, failure, msg, [], [], None, accounting, tried,
                           counter.as_dict(), rolled, time.perf_counter() - t0)
 
@@ -694,6 +723,8 @@ class Planner:
                 st.propose_s += time.perf_counter() - ts
                 for f in ("drawn", "sampler_rejected", "ik_rejected", "path_rejected"):
                     setattr(st, f, getattr(st, f) + prop.stats[f])
+                for f, v in prop.times.items():
+                    setattr(st, f, getattr(st, f) + v)
                 if prop.call is None:
                     continue
                 tr = time.perf_counter()
@@ -702,6 +733,7 @@ class Planner:
                 m = prop.call.batch
                 st.rolled_out += m
                 rolled += m
+                te = time.perf_counter()
                 parents = batch[prop.parent]
                 end_q, end_v = np.asarray(res.state.qpos), np.asarray(res.state.qvel)
                 ids = self._next_id + np.arange(m)
@@ -719,6 +751,7 @@ class Planner:
                     good[good] = self._left_graspable(sub, must_grasp, op, init, end_q[good],
                                                       end_v[good], steps[k + 1])
                     st.not_graspable += shown - int(good.sum())
+                st.effects_s += time.perf_counter() - te
                 if self._recorder is not None:
                     self._recorder(k, op, slot, states.qpos[parents], prop.values, good, ids)
                 for i in np.flatnonzero(good):

@@ -88,29 +88,63 @@ def replay_plan(scene: Scene, init: State, steps: Sequence, settle_max_s: float 
                   stands_without_the_arm(scene, state, atoms))
 
 
+GIF_FPS = 10
+"""Frames per second of the plan's GIF: enough to follow a push or a tip."""
+GIF_SPEED = 2.0
+"""The GIF plays this many times faster than real time: a plan of several steps takes tens
+of simulated seconds, most of them arm motion in free space."""
+GIF_SIZE = (360, 270)
+"""(width, height) of the GIF's frames: the objects stay readable, at a fraction of the bytes
+and software-rendering time of 640 x 480."""
+KEY_SIZE = (480, 360)
+"""(width, height) of each key frame of the PNG strip."""
+
+
 def render_replay(scene: Scene, replay: Replay, gif: str | Path | None = None,
-                  png: str | Path | None = None, fps: int = 20, width: int = 480,
-                  height: int = 360) -> dict[str, str]:
-    """Writes a GIF at ``fps`` (real time) and a PNG strip of the start and each step's end."""
+                  png: str | Path | None = None, fps: int = GIF_FPS,
+                  speed: float = GIF_SPEED, size: tuple[int, int] = GIF_SIZE,
+                  labels: Sequence[str] | None = None,
+                  key_size: tuple[int, int] = KEY_SIZE) -> dict[str, str]:
+    """Writes the replay as a GIF and a PNG strip of key frames.
+
+    Args:
+        scene: the scene the replay ran in.
+        replay: the native replay of a plan (:func:`replay_plan`).
+        gif: the GIF's path (None: no GIF).
+        png: the key-frame strip's path (None: no PNG): the start and each step's end.
+        fps: GIF frames per second.
+        speed: how many times faster than real time the GIF plays.
+        size: (width, height) of the GIF's frames.
+        labels: one caption per step (the step's operator), drawn on its key frame; the
+            first frame is captioned "start".
+        key_size: (width, height) of each key frame.
+
+    Returns:
+        The paths written, under "gif" and "png".
+    """
     from PIL import Image
 
-    from mjx_tamp.render import Renderer, save_gif, save_png
+    from mjx_tamp.render import Renderer, caption, save_gif, save_png
 
     traj = replay.trajectory
     out = {}
-    with Renderer(scene, width, height) as r:
-        if gif is not None:
-            every = max(1, int(round(1.0 / (fps * traj.dt))))
+    if gif is not None:
+        with Renderer(scene, *size) as r:
+            every = max(1, int(round(speed / (fps * traj.dt))))
             frames = [r.frame(State(q, v)) for q, v in zip(traj.qpos[::every],
                                                            traj.qvel[::every], strict=True)]
-            out["gif"] = str(save_gif(frames, gif, fps))
-        if png is not None:
-            keys = [0] + list(replay.step_ends)
-            ims = [Image.fromarray(r.frame(State(traj.qpos[i], traj.qvel[i]))) for i in keys]
-            cols = min(len(ims), 4)
-            rows = -(-len(ims) // cols)
-            sheet = Image.new("RGB", (cols * width, rows * height), "white")
-            for k, im in enumerate(ims):
-                sheet.paste(im, ((k % cols) * width, (k // cols) * height))
-            out["png"] = str(save_png(np.asarray(sheet), png))
+        out["gif"] = str(save_gif(frames, gif, fps))
+    if png is not None:
+        width, height = key_size
+        keys = [0] + list(replay.step_ends)
+        names = ["start"] + [f"{i}. {n}" for i, n in enumerate(labels or (), 1)]
+        with Renderer(scene, width, height) as r:
+            ims = [caption(r.frame(State(traj.qpos[i], traj.qvel[i])),
+                           names[k] if k < len(names) else f"{k}.") for k, i in enumerate(keys)]
+        cols = min(len(ims), 4)
+        rows = -(-len(ims) // cols)
+        sheet = Image.new("RGB", (cols * width, rows * height), "white")
+        for k, im in enumerate(ims):
+            sheet.paste(Image.fromarray(im), ((k % cols) * width, (k // cols) * height))
+        out["png"] = str(save_png(np.asarray(sheet), png))
     return out

@@ -75,3 +75,17 @@ def save_gif(frames: Sequence[np.ndarray], path: str | Path, fps: int = 20) -> P
     path.parent.mkdir(parents=True, exist_ok=True)
     imageio.mimsave(path, list(frames), duration=1.0 / fps, loop=0)
     return path
+
+
+def caption(image: np.ndarray, text: str) -> np.ndarray:
+    """``image`` (H, W, 3) uint8 with ``text`` written in its top-left corner on a dark band."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    im = Image.fromarray(np.asarray(image, np.uint8))
+    draw = ImageDraw.Draw(im)
+    font = ImageFont.load_default(size=max(12, im.height // 22))
+    box = draw.textbbox((6, 4), text, font=font)
+    draw.rectangle((0, 0, min(im.width, box[2] + 6), box[3] + 4), fill=(20, 20, 20))
+    draw.text((6, 4), text, fill=(255, 255, 255), font=font)
+    return np.asarray(im)
+
