@@ -4,23 +4,23 @@ Per composite task, over seeds: (a) basis operators only, generic samplers (a lo
 bound, since the composition is 4-7 basis steps); (b) the six mechanisms induced from their
 demonstrations, generic samplers; (c) the six mechanisms of the shipped checkpoints, learned
 samplers. Success rate, samples (rolled out) and wall time to the first solution, skeletons
-tried, and which skeleton solved it. Writes ``benchmarks/results/composition.json`` (after every
-row), prints a table, and renders one solved plan per task as
-``benchmarks/results/composition/<task>.gif``.
+tried, and which skeleton solved it. Appends one row per task and mode (its runs and every
+setting) to ``benchmarks/results/composition.jsonl`` as soon as it is measured, prints a table,
+and renders one solved plan per task as ``benchmarks/results/composition/<task>.gif``.
 
     python benchmarks/composition.py --seeds 2 --budget 8000     # about an hour on 2 cores
     python benchmarks/composition.py --modes generic --first-seed 5 --seeds 5 --extend
-                                                # seeds 5-9 added to the rows' earlier seeds
-    python benchmarks/composition.py --recount --out F   # F's comparisons again, from its runs
+                                                # seeds 5-9 added to the latest row's seeds
+    python benchmarks/composition.py --recount  # the log's latest rows compared again
 
-A learned row is compared with the generic row of its task that was searched the same way
-(particles, first batch, survivors, backtracks), on the seeds both ran, by the medians over
-every seed with the unsolved ones included: an unsolved generic seed counts at the samples it
-had spent, a lower bound on what it needed, and an unsolved learned seed as never finishing.
-The ratio is so a lower bound on how many times fewer samples the learned samplers need. Its
-90% interval comes from drawing the seeds again with replacement, each with both of its runs
-(``learn.evaluate.ratio_interval``): one solve is chaotic, and the same seeds on another machine
-moved single seeds 7-13x either way.
+A learned row is compared with the latest generic row of its task that was searched the same
+way (particles, first batch, survivors, backtracks; of its own ``--variant`` if that has one,
+else of the main line), on the seeds both ran, by the medians over every seed with the unsolved
+ones included: an unsolved generic seed counts at the samples it had spent, a lower bound on
+what it needed, and an unsolved learned seed as never finishing. The ratio is so a lower bound
+on how many times fewer samples the learned samplers need. Its 90% interval comes from drawing
+the seeds again with replacement, each with both of its runs (``learn.evaluate.ratio_interval``):
+one solve is chaotic, and the same seeds on another machine moved single seeds 7-13x either way.
 """
 
 from __future__ import annotations
@@ -28,8 +28,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import platform
+import shlex
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -41,7 +42,12 @@ from mjx_tamp.planner import Planner, PlannerConfig
 from mjx_tamp.playback import render_replay, replay_plan
 from mjx_tamp.sim.cache import enable_compilation_cache
 
-RESULTS = Path(__file__).parent / "results"
+try:
+    from benchmarks import rows
+except ModuleNotFoundError:  # run as a file: python benchmarks/composition.py
+    import rows
+
+LOG = rows.RESULTS / "composition.jsonl"
 MODES = ("basis", "generic", "learned")
 BASIS_LENGTH = 7  # the longest composition, in basis steps (poke_slope_blocker)
 
@@ -83,39 +89,40 @@ def summarise(task: str, mode: str, runs: list[dict]) -> dict:
             "median_skeletons_tried": med("skeletons_tried"), "runs": runs}
 
 
-def settings(row: dict) -> tuple:
+def search(row: dict) -> dict:
     """What a row's search depended on besides its budget and time limit (which only cut
     a run short: its samples stay a lower bound)."""
-    run = row["run"]
-    return (run.get("particles", 32), run.get("first_batch"), run.get("survivors"),
-            run.get("backtracks", 0))
+    return {"particles": row.get("particles", 32), "first_batch": row.get("first_batch"),
+            "survivors": row.get("survivors"), "backtracks": row.get("backtracks", 0)}
 
 
-def add_vs_generic(rows: list[dict]) -> None:
-    """Give each learned row, where a generic row of its task was searched the same way, the
-    comparison over the seeds both ran: the medians over every seed, the unsolved included
-    (generic's at least, learned's at most), and so how many times fewer samples learned needs
-    at least."""
-    generic = {(r["task"], settings(r)): r for r in rows if r["mode"] == "generic"}
-    for r in rows:
-        g = generic.get((r["task"], settings(r))) if r["mode"] == "learned" else None
-        r.pop("vs_generic", None)
+def vs_generic(row: dict, log: list[dict]) -> dict | None:
+    """For a learned row, the comparison with the latest generic row of its task searched the
+    same way (of its own variant, else of the main line) over the seeds both ran: the medians
+    over every seed, the unsolved included (generic's at least, learned's at most), and so how
+    many times fewer samples learned needs at least, with its interval."""
+    if row["mode"] != "learned":
+        return None
+    for variant in dict.fromkeys((rows.line(row, "composition"), None)):
+        g = rows.latest(log, "composition", variant, task=row["task"], mode="generic",
+                        **search(row))
         if g is None:
             continue
         by_seed = {x["seed"]: x for x in g["runs"]}
-        learned = [x for x in r["runs"] if x["seed"] in by_seed]
+        learned = [x for x in row["runs"] if x["seed"] in by_seed]
         if not learned:
-            continue
+            return None
         base = [by_seed[x["seed"]] for x in learned]
-        r["vs_generic"] = {"seeds": [x["seed"] for x in learned],
-                           **evaluate.against_generic(base, learned)}
+        return {"seeds": [x["seed"] for x in learned], "generic_date": g.get("date"),
+                "generic_commit": g.get("commit"), **evaluate.against_generic(base, learned)}
+    return None
 
 
-def print_table(rows: list[dict]) -> None:
+def print_table(found: list[dict]) -> None:
     print(f"\n{'task':<30}{'mode':<9}{'success':>8}{'med samples':>12}{'med wall s':>11}"
           f"{'skeletons':>10}{'fewer >=':>9}{'90% interval':>15}")
-    for r in rows:
-        vs = r.get("vs_generic", {})
+    for r in found:
+        vs = r.get("vs_generic") or {}
         ci = vs.get("fewer_interval_90")
         print(f"{r['task']:<30}{r['mode']:<9}{r['success_rate']:>8.2f}"
               f"{fmt(r['median_samples']):>12}{fmt(r['median_wall_s']):>11}"
@@ -146,11 +153,14 @@ def main(argv=None) -> int:
                    help="learned mode: the samplers do not rank their candidates with the "
                         "checkpoints' success scorers")
     p.add_argument("--no-gif", action="store_true")
+    p.add_argument("--variant", default=None, metavar="NAME",
+                   help="label the rows as an experiment, kept apart from the main line in "
+                        "docs/results.md")
     p.add_argument("--recount", action="store_true",
-                   help="run nothing: compare the --out file's stored rows again (learned "
-                        "against generic) and print its table")
-    p.add_argument("--out", type=Path, default=RESULTS / "composition.json",
-                   help="results file; its rows of tasks and modes not rerun are kept")
+                   help="run nothing: compare the log's latest rows again (learned against "
+                        "generic) and print their table")
+    p.add_argument("--out", type=Path, default=LOG,
+                   help="the log the rows are appended to (plans render beside it)")
     args = p.parse_args(argv)
     if args.seeds < 1 or args.first_seed < 0:
         p.error(f"--seeds must be positive and --first-seed not negative, got {args.seeds} "
@@ -162,51 +172,33 @@ def main(argv=None) -> int:
             p.error(f"--checkpoint wants MECHANISM=DIR with a mechanism of {envs.ALL} and a "
                     f"checkpoint directory, got {item!r}")
         checkpoints[mech] = path
+    out = args.out
+    log = rows.read(out)
+    if args.recount:
+        latest = {}
+        for r in log:  # the last row of each task, mode and setting
+            latest[json.dumps([r["task"], r["mode"], search(r), r.get("scorers", True),
+                               r.get("checkpoints") or {}, rows.line(r, "composition")])] = r
+        if not latest:
+            p.error(f"--recount: {out} holds no rows")
+        found = [{**r, "vs_generic": vs_generic(r, log)} for r in latest.values()]
+        print_table(found)
+        return 0
     enable_compilation_cache()
     cfg = PlannerConfig(particles=args.particles, candidates=8, rounds=6, budget=args.budget,
                         backend="mujoco", time_limit_s=args.time_limit,
                         first_batch=args.first_batch, survivors=args.survivors,
                         backtracks=args.backtracks)
-    header = {"machine": platform.platform(), "date": time.strftime("%Y-%m-%d"),
-              "config": {k: v for k, v in vars(cfg).items() if k != "motion"},
-              "note": "the config of the last run; each row's 'run' has its own settings",
-              "basis_max_skeleton_length": BASIS_LENGTH}
-    out = args.out
-    out.parent.mkdir(parents=True, exist_ok=True)
-    # rows of (task, mode) pairs not rerun now are kept from the last run, each with the
-    # settings it was measured under
+    argv = sys.argv[1:] if argv is None else list(argv)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
-    run_info = {"date": header["date"], "budget": args.budget, "time_limit_s": args.time_limit,
-                "seeds": args.seeds, "first_seed": args.first_seed,
+    settings = {"budget": args.budget, "time_limit_s": args.time_limit,
                 "particles": args.particles, "first_batch": args.first_batch,
                 "survivors": args.survivors, "backtracks": args.backtracks,
-                **({"checkpoints": checkpoints} if checkpoints else {}),
-                **({"scorers": False} if args.no_scorers else {})}
-    old = []
-    if out.exists():
-        data = json.loads(out.read_text())
-        was = data[0]["header"]
-        for r in data[1:]:
-            r.setdefault("run", {"date": was.get("date"), "budget": was["config"]["budget"],
-                                 "time_limit_s": was["config"]["time_limit_s"],
-                                 "seeds": r.get("n_seeds")})
-            old.append(r)
-    if args.recount:
-        if not old:
-            p.error(f"--recount: {out} holds no rows")
-        add_vs_generic(old)
-        out.write_text(json.dumps([data[0]] + old, indent=1))
-        print_table(old)
-        return 0
-    rerun = {(t, m) for t in args.tasks for m in args.modes}
-    rows = [r for r in old if (r["task"], r["mode"]) not in rerun]
-    earlier = {(r["task"], r["mode"]): r for r in old} if args.extend else {}
-    for (task, mode), was in earlier.items():
-        have = settings(was)
-        want = settings({"run": run_info})
-        if (task, mode) in rerun and have != want:
-            p.error(f"--extend: the {task} {mode} row was measured with (particles, first "
-                    f"batch, survivors, backtracks) {have}, not {want}")
+                "scorers": not args.no_scorers, "checkpoints": checkpoints,
+                "first_seed": args.first_seed, "variant": args.variant,
+                "config": {k: v for k, v in vars(cfg).items() if k != "motion"},
+                "command": shlex.join(["python", "benchmarks/composition.py", *argv])}
+    measured = []
     for task in args.tasks:
         gif_done = args.no_gif
         for mode in args.modes:
@@ -219,24 +211,29 @@ def main(argv=None) -> int:
                 print(json.dumps({"task": task, "mode": mode, **row}), flush=True)
                 if row["success"] and not gif_done:
                     d = out.parent / "composition"
-                    d.mkdir(exist_ok=True)
+                    d.mkdir(parents=True, exist_ok=True)
                     render_replay(problem.scene, replay, d / f"{task}.gif", d / f"{task}.png",
                                   fps=10, width=320, height=240)
                     gif_done = True
-            info = run_info
-            if (task, mode) in earlier:
-                was = earlier[task, mode]
+            row = {"task": task, "mode": mode, **settings}
+            if mode == "basis":
+                row["basis_max_skeleton_length"] = BASIS_LENGTH
+            was = (rows.latest(log, "composition", args.variant, task=task, mode=mode,
+                               **search(row)) if args.extend else None)
+            if args.extend and was is None:
+                print(f"--extend: no earlier {task} {mode} row searched so: a new row")
+            if was is not None:  # --extend: a seed run again replaces its old run
                 runs = sorted([r for r in was["runs"] if r["seed"] not in seeds] + runs,
                               key=lambda r: r["seed"])
-                info = {**run_info, "extends": was["run"]}
-            rows.append({**summarise(task, mode, runs), "run": info})
-            order = {(t, m): i for i, (t, m) in enumerate(
-                (t, m) for t in envs.COMPOSITES for m in MODES)}
-            rows.sort(key=lambda r: order[r["task"], r["mode"]])
-            add_vs_generic(rows)
-            out.write_text(json.dumps([{"header": header}] + rows, indent=1))
-    print_table(rows)
-    print(f"wrote {out}")
+                row["extends"] = {k: was.get(k) for k in ("commit", "date", "seeds")}
+            row.update(summarise(task, mode, runs), seeds=[r["seed"] for r in runs])
+            if (vs := vs_generic(row, log + [row])) is not None:
+                row["vs_generic"] = vs
+            measured.append(rows.append(out, row))  # after every row: nothing lost
+            log.append(measured[-1])
+    print_table(measured)
+    print(f"appended {len(measured)} rows to {out}; python -m benchmarks.report rebuilds "
+          "docs/results.md")
     return 0
 
 

@@ -5,51 +5,46 @@ macro once with the generic samplers and once with the learned ones from a check
 ``--loo`` it also trains with each object held out in turn and evaluates on that object (an
 object the shipped checkpoint was not trained on, such as every hook tool but the l_stick, is
 evaluated with the shipped checkpoint, without retraining).
-Writes ``benchmarks/results/learned_vs_generic.json`` (after every split, so an interrupted run
-keeps what it measured), prints a table, and draws the per-sampler breakdown (like the seed's
-Fig. 9) to ``learned_vs_generic_<mechanism>.png``. Besides samples to the first solution, each
-row has the rollouts per solution a one-at-a-time search would need, from the per-step yields
-(:func:`one_at_a_time`), and the floor a precise sampler's median sits at
-(:func:`learn.evaluate.floor_samples`, about particles x steps), with generic's median over it:
-the most times fewer any sampler can show at the run's settings.
+Appends one row per (mechanism, split), with both sides' runs and every setting, to
+``benchmarks/results/learned_vs_generic.jsonl`` as soon as the split is measured, and prints a
+table; ``python -m benchmarks.report`` draws the per-sampler breakdown (like the seed's Fig. 9).
+Besides samples to the first solution, each row has the rollouts per solution a one-at-a-time
+search would need, from the per-step yields (:func:`one_at_a_time`), and the floor a precise
+sampler's median sits at (:func:`learn.evaluate.floor_samples`, about particles x steps), with
+generic's median over it: the most times fewer any sampler can show at the run's settings.
 
     python benchmarks/learned_vs_generic.py --mechanisms hook --seeds 20
-    python benchmarks/learned_vs_generic.py --mechanisms poke --append   # add rows to the file
-    python benchmarks/learned_vs_generic.py --combine a.json b.json      # merge runs' files
     python benchmarks/learned_vs_generic.py --mechanisms edge --seeds 10 \
-        --reuse-generic results/learned_vs_generic.json   # a retrained checkpoint, learned side
+        --reuse-generic benchmarks/results/learned_vs_generic.jsonl   # a new checkpoint
+    python benchmarks/learned_vs_generic.py --combine a.jsonl b.jsonl  # other runs' --out logs
 
-The file's header lists every run that wrote into it (its command line, seeds, particles,
-budget and time limit); a row is kept per (mechanism, split), a later run's replacing an
-earlier one's.
+``--reuse-generic`` takes the generic runs of each instance from the latest rows of the log
+measured with the same budget, particles, first batch, survivors, backtracks and time limit.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import platform
-import statistics
+import shlex
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import envs
 from envs.macros import reference_macro
 from learn import checkpoint, selfplay
-from learn.evaluate import (
-    against_floor,
-    against_generic,
-    planner_config,
-    solve_instances,
-    summary,
-)
+from learn.evaluate import against_floor, against_generic, planner_config, solve_instances, summary
 from learn.train import LearnConfig, default_checkpoint, load_mechanism, train_mechanism
 from mjx_tamp.cli import add_batch_options
 from mjx_tamp.sim.cache import enable_compilation_cache
 
-RESULTS = Path(__file__).parent / "results"
+try:
+    from benchmarks import rows
+except ModuleNotFoundError:  # run as a file: python benchmarks/learned_vs_generic.py
+    import rows
+
+LOG = rows.RESULTS / "learned_vs_generic.jsonl"
 HELD_OUT_SEEDS = 1000  # evaluation seeds start here; self-play uses 100 and up
 
 
@@ -59,62 +54,29 @@ def trained_objects(checkpoint_dir: Path, objects) -> tuple[str, ...]:
     return tuple(meta.get("selfplay", {}).get("objects") or objects)
 
 
-def plot(mechanism, generic, learned, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    def med(runs, k):
-        v = [r["drawn"].get(k, 0) for r in runs if r["success"]]
-        return statistics.median(v) if v else 0
-
-    names = sorted({k for r in generic + learned for k in r["drawn"]})
-    fig, ax = plt.subplots(figsize=(5, 4))
-    for x, runs in enumerate((generic, learned)):
-        bottom = 0.0
-        for i, n in enumerate(names):  # one colour per sampler in both bars
-            v = med(runs, n)
-            ax.bar(x, v, bottom=bottom, color=f"C{i % 10}", label=n if x == 0 else None)
-            bottom += v
-    ax.set_xticks([0, 1], ["generic", "learned"])
-    ax.set_ylabel("candidates drawn per sampler (median)")
-    ax.set_title(f"{mechanism}: samples to the first solution")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+def search_settings(args) -> dict:
+    """What generic runs depend on besides the instance: a reused one must share them."""
+    return {"budget": args.budget, "particles": args.particles, "first_batch": args.first_batch,
+            "survivors": args.survivors, "backtracks": args.backtracks,
+            "time_limit_s": args.time_limit}
 
 
-def read_results(path: Path) -> tuple[list[dict], dict[tuple[str, str], dict]]:
-    """A result file's runs (one header each) and its rows by (mechanism, split)."""
-    try:
-        data = json.loads(path.read_text())
-        head = data[0]["header"]
-        return head.get("runs", [head]), {(r["mechanism"], r["split"]): r for r in data[1:]}
-    except (OSError, ValueError, KeyError, IndexError, TypeError) as e:
-        raise SystemExit(f"learned_vs_generic: {path} is not a result file of this benchmark "
-                         f"({type(e).__name__}: {e})") from None
+def stored_generic(path: Path, args) -> list[dict]:
+    """The rows of the log at ``path`` measured with this run's budget, particles, first
+    batch, survivors, backtracks and time limit (refused if there are none)."""
+    want = search_settings(args)
+    found = [r for r in rows.read(path)
+             if {k: r.get(k, 0 if k == "backtracks" else None) for k in want} == want]
+    if not found:
+        raise SystemExit(f"learned_vs_generic: {path} has no row measured with {want}")
+    return found
 
 
-def stored_generic(path: Path, args) -> dict:
-    """The rows of result file ``path``, refused unless every run that wrote it used this
-    run's budget, particles, first batch, survivors, backtracks and time limit."""
-    runs, rows = read_results(path)
-    want = (args.budget, args.particles, args.first_batch, args.survivors, args.backtracks,
-            args.time_limit)
-    for r in runs:
-        have = (r.get("budget"), r.get("particles"), r.get("first_batch"), r.get("survivors"),
-                r.get("backtracks", 0), r.get("time_limit_s"))
-        if have != want:
-            raise SystemExit(f"learned_vs_generic: {path} was measured with (budget, particles, "
-                             f"first batch, survivors, backtracks, time limit) {have}, not "
-                             f"{want}")
-    return rows
-
-
-def reused(rows: dict, mech: str, split: str, objects, seeds, path: Path) -> list[dict]:
-    """The stored generic runs of (mech, split) on ``objects`` x ``seeds``, in that order."""
-    have = {(r["obj"], r["seed"]): r for r in rows.get((mech, split), {}).get("generic_runs", [])}
+def reused(found: list[dict], mech: str, split: str, objects, seeds, path: Path) -> list[dict]:
+    """The stored generic runs of (mech, split) on ``objects`` x ``seeds``, in that order, each
+    instance's from the latest row that has it."""
+    have = {(x["obj"], x["seed"]): x for r in found
+            if (r["mechanism"], r["split"]) == (mech, split) for x in r["generic_runs"]}
     missing = [(o, s) for o in objects for s in seeds if (o, s) not in have]
     if missing:
         raise SystemExit(f"learned_vs_generic: {path} has no generic run of {mech} ({split}) "
@@ -122,20 +84,11 @@ def reused(rows: dict, mech: str, split: str, objects, seeds, path: Path) -> lis
     return [have[(o, s)] for o in objects for s in seeds]
 
 
-def write_results(path: Path, runs: list[dict], rows: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps([{"header": {"runs": runs}}, *rows.values()], indent=1))
-
-
-def plot_path(out: Path, mechanism: str) -> Path:
-    return out.with_name(f"{out.stem}_{mechanism}.png")
-
-
-def print_table(rows) -> None:
+def print_table(found) -> None:
     print(f"\n{'mechanism':<15}{'split':<28}{'generic ok':>11}{'median':>8}{'1-at-a-time':>12}"
           f"{'learned ok':>11}{'median':>8}{'1-at-a-time':>12}{'fewer >=':>9}{'floor':>7}"
           f"{'at floor':>9}")
-    for r in rows:
+    for r in found:
         print(f"{r['mechanism']:<15}{r['split']:<28}{r['generic_success']:>11.2f}"
               f"{r['generic_median_samples'] or '-':>8}{r['generic_one_at_a_time'] or '-':>12}"
               f"{r['learned_success']:>11.2f}{r['learned_median_samples'] or '-':>8}"
@@ -145,29 +98,6 @@ def print_table(rows) -> None:
           "samples it spent) over learned's (an unsolved one never finishing)\n"
           "floor: the samples a solve spends when every rollout succeeds; at floor: generic's "
           "median over it, the most times fewer a sampler can show at these settings")
-
-
-def combine(paths: list[Path], out: Path) -> int:
-    """One result file (and its plots) from several runs' files."""
-    runs, rows = [], {}
-    for path in paths:
-        file_runs, file_rows = read_results(path)
-        runs += file_runs
-        rows.update(file_rows)
-    settings = {(r.get("particles"), r.get("first_batch"), r.get("survivors")) for r in runs}
-    for r in rows.values():  # files written before the bounds were recorded get them too
-        r.update(against_generic(r["generic_runs"], r["learned_runs"]))
-        if len(settings) == 1 and "floor_samples" not in r:  # one setting: the floor is known
-            r.update(against_floor(r["generic_runs"], len(reference_macro(r["mechanism"]).steps),
-                                   *next(iter(settings))))
-    write_results(out, runs, rows)
-    for r in rows.values():
-        if r["split"] == "held_out_seeds":
-            plot(r["mechanism"], r["generic_runs"], r["learned_runs"],
-                 plot_path(out, r["mechanism"]))
-    print(f"wrote {out} ({len(rows)} rows from {len(paths)} files)")
-    print_table(rows.values())
-    return 0
 
 
 def main(argv=None) -> int:
@@ -202,45 +132,45 @@ def main(argv=None) -> int:
     p.add_argument("--objects", nargs="*", default=None,
                    help="evaluate on these objects only (default: all of the mechanism's)")
     p.add_argument("--time-limit", type=float, default=150.0, help="seconds per solve")
-    p.add_argument("--out", type=Path, default=RESULTS / "learned_vs_generic.json")
+    p.add_argument("--out", type=Path, default=LOG, help="the log the rows are appended to")
     p.add_argument("--append", action="store_true",
-                   help="merge into --out: keep its rows and runs, replace those re-measured")
-    p.add_argument("--reuse-generic", type=Path, default=None, metavar="FILE",
-                   help="take the generic runs from this result file instead of running them "
-                        "(when only the learned samplers changed); each instance must be there "
-                        "under the same budget, particles and time limit; the header names it")
-    p.add_argument("--combine", type=Path, nargs="+", default=None,
-                   help="run nothing: write the rows and runs of these result files into --out")
+                   help="(kept for old command lines: the log always appends)")
+    p.add_argument("--variant", default=None, metavar="NAME",
+                   help="label the rows as an experiment, kept apart from the main line in "
+                        "docs/results.md")
+    p.add_argument("--reuse-generic", type=Path, default=None, metavar="LOG",
+                   help="take the generic runs from this log instead of running them (when "
+                        "only the learned samplers changed): each instance's from the latest "
+                        "row of the same budget, particles, first batch, survivors, backtracks "
+                        "and time limit, which must exist; the rows name the log")
+    p.add_argument("--combine", type=Path, nargs="+", default=None, metavar="LOG",
+                   help="run nothing: append the rows of these logs to --out")
     args = p.parse_args(argv)
     if args.loo_only and not args.loo:
         p.error("--loo-only needs --loo")
     if args.combine:
-        return combine(args.combine, args.out)
+        return rows.merge(args.combine, args.out)
     enable_compilation_cache()
     cfg = planner_config(args.budget, args.particles, args.time_limit, args.first_batch,
                          args.survivors, args.backtracks)
     seeds = list(range(HELD_OUT_SEEDS, HELD_OUT_SEEDS + args.seeds))
     argv = sys.argv[1:] if argv is None else list(argv)
-    header = {"machine": platform.platform(), "date": time.strftime("%Y-%m-%d"),
-              "seeds": seeds, "particles": args.particles, "first_batch": args.first_batch,
-              "survivors": args.survivors, "backtracks": args.backtracks,
-              "temperature": args.temperature, "scorers": not args.no_scorers,
-              "budget": args.budget,
-              "time_limit_s": args.time_limit,
-              "command": " ".join(["python benchmarks/learned_vs_generic.py", *argv]),
-              "mechanisms": args.mechanisms}
+    settings = {**search_settings(args), "temperature": args.temperature,
+                "scorers": not args.no_scorers, "seeds": seeds,
+                "checkpoint": None if args.checkpoint is None else str(args.checkpoint),
+                "variant": args.variant,
+                "command": shlex.join(["python", "benchmarks/learned_vs_generic.py", *argv])}
     stored = None
     if args.reuse_generic is not None:
         stored = stored_generic(args.reuse_generic, args)
-        header["generic_runs_from"] = str(args.reuse_generic)
-    runs, rows = read_results(args.out) if args.append and args.out.exists() else ([], {})
-    runs = runs + [header]
+        settings["generic_runs_from"] = str(args.reuse_generic)
     if args.checkpoint is not None and len(args.mechanisms) != 1:
         p.error("--checkpoint is one mechanism's: name that mechanism alone in --mechanisms")
 
     def base_checkpoint(mech):
         return args.checkpoint if args.checkpoint is not None else default_checkpoint(mech)
 
+    measured = []
     for mech in args.mechanisms:
         objs = envs.variants(mech)
         evaluated = [o for o in objs if args.objects is None or o in args.objects]
@@ -286,14 +216,15 @@ def main(argv=None) -> int:
                    "learned_one_at_a_time": l1, **against_generic(generic, learned),
                    **against_floor(generic, len(macro.steps), args.particles,
                                    args.first_batch, args.survivors),
-                   "trained_on": trained_on,
-                   "generic_runs": generic, "learned_runs": learned}
-            rows[(mech, split)] = row
-            if split == "held_out_seeds":
-                plot(mech, generic, learned, plot_path(args.out, mech))
+                   "trained_on": trained_on, "objects": objects, **settings}
+            if split != "held_out_seeds":
+                row.update(loo_seeds=args.loo_seeds, loo_procedural=args.loo_procedural)
+            row.update(generic_runs=generic, learned_runs=learned)
+            measured.append(rows.append(args.out, row))  # after every split: nothing lost
             print(json.dumps({k: v for k, v in row.items() if "runs" not in k}), flush=True)
-            write_results(args.out, runs, rows)
-    print_table(rows.values())
+    print_table(measured)
+    print(f"appended {len(measured)} rows to {args.out}; python -m benchmarks.report rebuilds "
+          "docs/results.md")
     return 0
 
 

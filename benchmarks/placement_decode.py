@@ -10,14 +10,14 @@ beneath it, testing every point against every face plane of every convex piece o
 ``bodies.distinct_faces`` cuts them to the most any piece has. Both run here on the same
 draws (8 states x ``--draws`` poses near the support, tilted by ~20 degrees), side by side in
 one process: the median time of warm calls, and whether the two agree (they must: repeated
-planes change no top). Writes ``benchmarks/results/placement_decode.json``.
+planes change no top). Appends one row per case, with its settings, to
+``benchmarks/results/placement_decode.jsonl``.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import platform
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -29,7 +29,12 @@ from scipy.spatial.transform import Rotation
 import envs
 from learn import features, sampler
 
-OUT = Path(__file__).parent / "results" / "placement_decode.json"
+try:
+    from benchmarks import rows as log
+except ModuleNotFoundError:  # run as a file: python benchmarks/placement_decode.py
+    import rows as log
+
+OUT = log.RESULTS / "placement_decode.jsonl"
 CASES = [("slope_blocker", "wooden_stick", "cube", "slope"),
          ("slope_blocker", "wooden_stick", "wooden_stick", "slope"),
          ("center_of_mass", "document", "document", "block"),
@@ -86,23 +91,23 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--draws", type=int, default=320, help="poses per state")
     p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--out", type=Path, default=OUT)
+    p.add_argument("--out", type=Path, default=OUT, help="the log the rows are appended to")
+    p.add_argument("--variant", default=None, metavar="NAME",
+                   help="label the rows as an experiment, kept apart from the main line in "
+                        "docs/results.md")
     args = p.parse_args(argv)
-    rows = []
+    settings = {"draws_per_state": args.draws, "states": STATES, "repeats": args.repeats,
+                "variant": args.variant,
+                "command": shlex.join(["python", "benchmarks/placement_decode.py",
+                                       *(sys.argv[1:] if argv is None else argv)])}
     for case in CASES:
-        rows.append(run_case(*case, args.draws, args.repeats))
-        r = rows[-1]
+        r = log.append(args.out, {**run_case(*case, args.draws, args.repeats), **settings})
         print(f"{r['env']:15s} {r['held']:13s} on {r['support']:6s} trimmed "
               f"{r['trimmed_ms']:7.1f} ms  padded {r['padded_ms']:7.1f} ms  x{r['speedup']:<5} "
               f"valid {r['valid']:.3f}  agree {r['validity_agrees']:.4f}  "
               f"max |dz| {r['dz_max_mm']} mm", flush=True)
-    header = {"machine": platform.platform(), "date": time.strftime("%Y-%m-%d"),
-              "command": " ".join(["python benchmarks/placement_decode.py",
-                                   *(argv or sys.argv[1:])]),
-              "draws_per_state": args.draws, "states": STATES, "repeats": args.repeats}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"header": header, "rows": rows}, indent=1))
-    print(f"wrote {args.out}")
+    print(f"appended {len(CASES)} rows to {args.out}; python -m benchmarks.report rebuilds "
+          "docs/results.md")
     return 0
 
 

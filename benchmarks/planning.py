@@ -4,11 +4,15 @@ Per environment and object, over seeds: (a) basis operators only and (b) with th
 reference macro, both with generic samplers and the batched planner; beside them the sequential
 baseline (Algorithm 2 as the seed writes it: one sample per operator at a time, native MuJoCo,
 same samplers and budget, skeletons retried in turn until the budget is spent) on the same
-instances. Writes ``benchmarks/results/planning.json``, a table, and a stacked bar PNG of the
-samples each sampler drew (like the seed's Fig. 9).
+instances. Appends one row per environment, object and mode (its runs, their summary, the
+samples each sampler drew, and the settings) to ``benchmarks/results/planning.jsonl`` as soon
+as it is measured, and prints a table; ``python -m benchmarks.report`` draws the stacked bars of
+the samples each sampler drew (like the seed's Fig. 9).
 
     python benchmarks/planning.py --quick      # a few minutes: 1 object per env, 2 seeds
     python benchmarks/planning.py              # every object, 20 seeds (hours on 2 cores)
+    python benchmarks/planning.py --envs hook --first-object --modes macro --seeds 5 \
+        --seed-start 20 --append               # seeds 20-24 join the latest row's seeds
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import platform
+import shlex
 import statistics
 import sys
 import time
@@ -30,7 +34,12 @@ from mjx_tamp.planner import Planner, PlannerConfig, ground_operators
 from mjx_tamp.sim.cache import enable_compilation_cache
 from mjx_tamp.symbolic import basis_schemas, skeletons, symbolic_state
 
-RESULTS = Path(__file__).parent / "results"
+try:
+    from benchmarks import rows
+except ModuleNotFoundError:  # run as a file: python benchmarks/planning.py
+    import rows
+
+LOG = rows.RESULTS / "planning.jsonl"
 
 
 def batched(problem, mode: str, cfg: PlannerConfig) -> dict:
@@ -93,51 +102,6 @@ def make_row(env: str, obj: str, mode: str, runs: list[dict], seq: list[dict]) -
     return row
 
 
-def plot(rows: list[dict], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    labels = [f"{r['env']}\n{r['obj']}\n{r['mode']}" for r in rows]
-    names = sorted({k for r in rows for k in r["drawn_median"]})
-    fig, ax = plt.subplots(figsize=(max(7, 1.5 * len(rows)), 4))
-    bottom = np.zeros(len(rows))
-    for n in names:
-        v = np.array([r["drawn_median"].get(n, 0) for r in rows], float)
-        ax.bar(labels, v, bottom=bottom, label=f"sampler {n}")
-        bottom += v
-    ax.set_ylabel("candidates drawn (median over solved seeds)")
-    ax.set_title("Samples drawn per sampler to the first solution")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-
-
-def read_results(path: Path) -> tuple[dict, dict[tuple[str, str, str], dict]]:
-    """A result file's header and its rows by (env, obj, mode), in file order."""
-    data = json.loads(path.read_text())
-    return data[0]["header"], {(r["env"], r["obj"], r["mode"]): r for r in data[1:]}
-
-
-def write_results(path: Path, header: dict, rows: dict) -> None:
-    path.write_text(json.dumps([{"header": header}, *rows.values()], indent=1))
-
-
-def combine(paths: list[Path], out: Path) -> int:
-    """One result file from several runs' files (a row per env, object and mode; a later file's
-    row replaces an earlier one's)."""
-    rows, sources = {}, []
-    for path in paths:
-        header, file_rows = read_results(path)
-        sources.append({"file": path.name, "header": header})
-        rows.update(file_rows)
-    write_results(out, {"date": time.strftime("%Y-%m-%d"), "combined_from": sources}, rows)
-    plot(list(rows.values()), out.with_name(out.stem + "_samplers.png"))
-    print(f"wrote {out} ({len(rows)} rows from {len(paths)} files)")
-    return 0
-
-
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--quick", action="store_true")
@@ -153,31 +117,27 @@ def main(argv=None) -> int:
                    help="only each environment's default object (as --quick does)")
     p.add_argument("--other-objects", action="store_true",
                    help="only the objects other than each environment's default")
-    p.add_argument("--out", type=Path, default=RESULTS / "planning.json")
+    p.add_argument("--out", type=Path, default=LOG, help="the log the rows are appended to")
     p.add_argument("--append", action="store_true",
-                   help="merge into --out: the new seeds join the same rows' earlier ones")
-    p.add_argument("--combine", type=Path, nargs="+", default=None,
-                   help="run nothing: write the rows of these result files into --out (and "
-                        "its plot), each file's header kept")
+                   help="the new seeds join the runs of the latest row of the same environment, "
+                        "object, mode, budget and time limit (its new row holds both)")
+    p.add_argument("--variant", default=None, metavar="NAME",
+                   help="label the rows as an experiment, kept apart from the main line in "
+                        "docs/results.md")
+    p.add_argument("--combine", type=Path, nargs="+", default=None, metavar="LOG",
+                   help="run nothing: append the rows of these logs to --out")
     args = p.parse_args(argv)
     if args.combine:
-        return combine(args.combine, args.out)
+        return rows.merge(args.combine, args.out)
     enable_compilation_cache()
     n_seeds = args.seeds or (2 if args.quick else 20)
     cfg = PlannerConfig(particles=32, candidates=8, rounds=6, budget=args.budget,
                         backend="mujoco", max_skeletons=8,
                         time_limit_s=args.time_limit or (300.0 if args.quick else 1200.0))
-    rows: dict[tuple[str, str, str], dict] = {}  # (env, obj, mode) -> row, in file order
-    earlier_header = None
-    if args.append and args.out.exists():
-        earlier_header, rows = read_results(args.out)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    header = {"machine": platform.platform(), "processor": platform.processor(),
-              "date": time.strftime("%Y-%m-%d"), "quick": args.quick,
-              "argv": sys.argv[1:] if argv is None else list(argv),
-              "config": {k: v for k, v in vars(cfg).items() if k != "motion"}}
-    if earlier_header is not None:
-        header["appended_to"] = earlier_header
+    argv = sys.argv[1:] if argv is None else list(argv)
+    log = rows.read(args.out) if args.append else []
+    config = {k: v for k, v in vars(cfg).items() if k != "motion"}
+    measured = []
     for env in args.envs:
         objs = envs.variants(env)
         if args.quick or args.first_object:
@@ -187,29 +147,43 @@ def main(argv=None) -> int:
         for obj in objs:
             for mode in args.modes:
                 runs, seq = [], []
-                for seed in range(args.seed_start, args.seed_start + n_seeds):
+                seeds = list(range(args.seed_start, args.seed_start + n_seeds))
+                for seed in seeds:
                     problem = envs.make(env, obj, seed)
-                    runs.append(batched(problem, mode, dataclasses.replace(cfg, seed=seed)))
+                    runs.append({"seed": seed,
+                                 **batched(problem, mode, dataclasses.replace(cfg, seed=seed))})
                     if args.sequential:
-                        seq.append(sequential(problem, mode, dataclasses.replace(cfg, seed=seed)))
-                key = (env, obj, mode)
-                if key in rows:  # --append: this row's earlier seeds come first
-                    runs = rows[key].get("runs", []) + runs
-                    seq = rows[key].get("sequential_runs", []) + seq
-                row = rows[key] = make_row(env, obj, mode, runs, seq)
+                        seq.append({"seed": seed, **sequential(
+                            problem, mode, dataclasses.replace(cfg, seed=seed))})
+                settings = {"env": env, "obj": obj, "mode": mode, "budget": cfg.budget,
+                            "time_limit_s": cfg.time_limit_s}
+                extends = None
+                was = rows.latest(log, "planning", args.variant, **settings) if log else None
+                if was is not None:  # --append: this row's earlier seeds come first
+                    runs = was.get("runs", []) + runs
+                    seq = was.get("sequential_runs", []) + seq
+                    seeds = was["seeds"] + seeds if was.get("seeds") is not None else None
+                    extends = {k: was.get(k) for k in ("commit", "date", "seeds")}
+                row = {**settings, "variant": args.variant,
+                       **make_row(env, obj, mode, runs, seq), "seeds": seeds,
+                       "particles": cfg.particles, "sequential_baseline": args.sequential,
+                       "quick": args.quick, "config": config,
+                       "command": shlex.join(["python", "benchmarks/planning.py", *argv])}
+                if extends:
+                    row["extends"] = extends
+                # appended after every row, so an interrupted run keeps what it measured
+                measured.append(rows.append(args.out, row))
                 print(json.dumps({k: v for k, v in row.items() if "runs" not in k}), flush=True)
-                # written after every row, so an interrupted run keeps what it measured
-                write_results(args.out, header, rows)
-    rows = list(rows.values())
-    plot(rows, args.out.with_name(args.out.stem + "_samplers.png"))
     print(f"\n{'env':<15}{'obj':<13}{'mode':<7}{'success':>8}{'med samples':>12}"
           f"{'p90':>8}{'med wall s':>11}{'seq wall s':>11}")
-    for r in rows:
+    for r in measured:
         seq = r.get("sequential", {})
         print(f"{r['env']:<15}{r['obj']:<13}{r['mode']:<7}{r['success_rate']:>8.2f}"
               f"{_num(r['median_samples']):>12}{_num(r['p90_samples']):>8}"
               f"{(round(r['median_wall_s'], 1) if r['median_wall_s'] else '-'):>11}"
               f"{(round(seq['median_wall_s'], 1) if seq.get('median_wall_s') else '-'):>11}")
+    print(f"appended {len(measured)} rows to {args.out}; python -m benchmarks.report rebuilds "
+          "docs/results.md")
     return 0
 
 

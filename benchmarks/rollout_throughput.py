@@ -6,7 +6,8 @@ Rows: env, operator, backend, batch, rollouts_per_s, steps_per_s (simulated cont
 real samples per second), compile_s (MJX: cold = a fresh persistent cache, warm = a recompile
 with JAX's in-memory caches cleared, served by the persistent cache; native: 0), peak_rss_mb (the
 process's peak so far).
-Writes benchmarks/results/rollout_throughput.json and prints a table.
+Appends every row, with its settings, to benchmarks/results/rollout_throughput.jsonl as soon
+as it is measured, and prints a table.
 
     python benchmarks/rollout_throughput.py [--quick] [--envs hook,edge] [--mjx-max-batch 256]
 
@@ -18,11 +19,9 @@ path: its batches are capped at ``--mjx-max-batch`` to keep the full run under 1
 from __future__ import annotations
 
 import argparse
-import datetime
-import json
 import os
-import platform
 import resource
+import shlex
 import sys
 import tempfile
 import time
@@ -32,7 +31,6 @@ os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 import jax  # noqa: E402
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.optimize import least_squares  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
@@ -44,11 +42,16 @@ from mjx_tamp.sim import operators as ops  # noqa: E402
 from mjx_tamp.sim import rollout as ro  # noqa: E402
 from mjx_tamp.sim.state import State  # noqa: E402
 
+try:
+    from benchmarks import rows as log  # noqa: E402
+except ModuleNotFoundError:  # run as a file: python benchmarks/rollout_throughput.py
+    import rows as log  # noqa: E402
+
 ROLE = {"edge": "target", "hook": "tool", "lever": "weight", "poke": "tool",
         "center_of_mass": "object", "slope_blocker": "blocker"}
 BATCHES = (1, 16, 64, 256, 1024, 4096)
 QUICK = (1, 16, 64)
-OUT = Path(__file__).parent / "results" / "rollout_throughput.json"
+OUT = log.RESULTS / "rollout_throughput.jsonl"
 
 
 def _ik(pos, rot, q0=HOME):
@@ -90,7 +93,8 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def run(env: str, batches, backends, mjx_chunk: int, mjx_max: int, rows: list) -> None:
+def run(env: str, batches, backends, mjx_chunk: int, mjx_max: int, rows: list,
+        settings: dict, out: Path) -> None:
     problem = envs.make(env, None, 0)
     sc = problem.scene
     for backend in backends:
@@ -116,13 +120,13 @@ def run(env: str, batches, backends, mjx_chunk: int, mjx_max: int, rows: list) -
             else:
                 r = ro.native_rollout(sc, call, progress=False)
             wall = time.perf_counter() - t0
-            rows.append({
+            rows.append(log.append(out, {
                 "env": env, "operator": "move-with-contact", "backend": backend, "batch": b,
                 "rollouts_per_s": round(b / wall, 2),
                 "steps_per_s": round(float(r.steps.sum()) / wall, 1),
                 "compile_s": compile_s, "peak_rss_mb": round(peak_rss_mb(), 1),
                 "wall_s": round(wall, 3), "ok_fraction": round(float(r.ok.mean()), 3),
-            })
+                **settings}))
             row = rows[-1]
             print(f"{env:15s} {backend:7s} {b:5d}  {row['rollouts_per_s']:9.1f} rollouts/s "
                   f"{row['steps_per_s']:11.0f} steps/s  ok {row['ok_fraction']:.2f}  "
@@ -136,25 +140,24 @@ def main(argv=None) -> int:
     ap.add_argument("--backends", default="mujoco,mjx")
     ap.add_argument("--mjx-chunk", type=int, default=16)
     ap.add_argument("--mjx-max-batch", type=int, default=64)
-    ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--out", type=Path, default=OUT, help="the log the rows are appended to")
+    ap.add_argument("--variant", default=None, metavar="NAME",
+                    help="label the rows as an experiment, kept apart from the main line in "
+                         "docs/results.md")
     args = ap.parse_args(argv)
     cache = tempfile.mkdtemp(prefix="mjx_tamp_bench_cache_")
     os.environ["MJX_TAMP_JAX_CACHE"] = cache  # cold compiles: a fresh persistent cache
     batches = QUICK if args.quick else BATCHES
+    argv = sys.argv[1:] if argv is None else list(argv)
+    settings = {"quick": args.quick, "mjx_chunk": args.mjx_chunk,
+                "mjx_max_batch": args.mjx_max_batch, "mjx_batching": ro.default_batching().value,
+                "devices": [str(d) for d in jax.devices()], "variant": args.variant,
+                "command": shlex.join(["python", "benchmarks/rollout_throughput.py", *argv])}
     rows: list = []
     t0 = time.perf_counter()
     for env in args.envs.split(","):
-        run(env, batches, args.backends.split(","), args.mjx_chunk, args.mjx_max_batch, rows)
-    header = {
-        "header": True, "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
-        "cpus": os.cpu_count(), "devices": [str(d) for d in jax.devices()],
-        "python": sys.version.split()[0], "jax": jax.__version__, "mujoco": mujoco.__version__,
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "quick": args.quick, "mjx_chunk": args.mjx_chunk, "mjx_max_batch": args.mjx_max_batch,
-        "mjx_batching": ro.default_batching().value, "total_s": round(time.perf_counter() - t0, 1),
-    }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps([header] + rows, indent=1) + "\n")
+        run(env, batches, args.backends.split(","), args.mjx_chunk, args.mjx_max_batch, rows,
+            settings, args.out)
     print(f"\n{'env':15s} {'backend':7s} {'batch':>5s} {'rollouts/s':>11s} {'steps/s':>10s} "
           f"{'compile cold/warm s':>20s} {'rss MB':>7s}")
     for r in rows:
@@ -162,7 +165,8 @@ def main(argv=None) -> int:
         cs = f"{c['cold']}/{c['warm']}" if isinstance(c, dict) else "-"
         print(f"{r['env']:15s} {r['backend']:7s} {r['batch']:5d} {r['rollouts_per_s']:11.1f} "
               f"{r['steps_per_s']:10.0f} {cs:>20s} {r['peak_rss_mb']:7.0f}")
-    print(f"wrote {args.out} ({header['total_s']} s)")
+    print(f"appended {len(rows)} rows to {args.out} ({time.perf_counter() - t0:.1f} s); "
+          "python -m benchmarks.report rebuilds docs/results.md")
     return 0
 
 

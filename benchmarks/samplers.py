@@ -1,17 +1,19 @@
 """Throughput of the generic samplers G, P, C, of batched IK, and BiRRT planning times.
 
     .venv/bin/python benchmarks/samplers.py [--quick]
+    .venv/bin/python benchmarks/samplers.py --ik-only    # the IK measurement alone
 
-Writes ``benchmarks/results/samplers.json`` and prints a table. Times exclude the first
-(compiling) call of every jitted function, which is reported separately.
+Appends one row per measurement (``measure``: a sampler case, the IK comparison, or one
+environment's BiRRT queries), with its settings, to ``benchmarks/results/samplers.jsonl``, and
+prints a table. Times exclude the first (compiling) call of every jitted function, which is
+reported separately.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
+import shlex
+import sys
 import time
 from pathlib import Path
 
@@ -26,7 +28,12 @@ from mjx_tamp.robot.birrt import BiRRTConfig, plan_birrt
 from mjx_tamp.samplers import contact_object, grasp_object, place_object
 from mjx_tamp.sim import State
 
-OUT = Path(__file__).parent / "results" / "samplers.json"
+try:
+    from benchmarks import rows
+except ModuleNotFoundError:  # run as a file: python benchmarks/samplers.py
+    import rows
+
+OUT = rows.RESULTS / "samplers.jsonl"
 
 G_CASES = [("hook", "l_stick", "target"), ("hook", "l_stick", "l_stick"),
            ("lever", "box", "box"), ("poke", "wooden_stick", "wooden_stick")]
@@ -189,35 +196,50 @@ def bench_birrt(queries: int, budget: float) -> dict:
             "max_p90_s": float(max(v["p90_s"] for v in all_t))}
 
 
-def main() -> None:
+def measurements(result: dict) -> list[dict]:
+    """The rows of one run: a sampler case each, the IK comparison, BiRRT per environment."""
+    out = [{"measure": "sampler", "sampler": kind, **case, **result["batch"]}
+           for kind, cases in result.get("samplers", {}).items() for case in cases]
+    if "ik" in result:
+        out.append({"measure": "ik", **result["ik"]})
+    birrt = result.get("birrt", {})
+    out += [{"measure": "birrt", "env": env, **v, "time_budget_s": birrt["time_budget_s"]}
+            for env, v in birrt.get("per_env", {}).items()]
+    return out
+
+
+def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
-    parser.add_argument("--ik-only", action="store_true",
-                        help="only the IK measurement, updating its entry in the JSON")
-    args = parser.parse_args()
+    parser.add_argument("--ik-only", action="store_true", help="only the IK measurement")
+    parser.add_argument("--out", type=Path, default=OUT, help="the log the rows are appended to")
+    parser.add_argument("--variant", default=None, metavar="NAME",
+                        help="label the rows as an experiment, kept apart from the main line in "
+                             "docs/results.md")
+    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    common = {"quick": args.quick, "variant": args.variant,
+              "command": shlex.join(["python", "benchmarks/samplers.py", *argv])}
     b, n, reps = 8, 1024, (2 if args.quick else 5)
     t0 = time.perf_counter()
     if args.ik_only:
-        result = json.loads(OUT.read_text()) if OUT.exists() else {}
-        result["ik"] = bench_ik(512 if args.quick else 1024, reps)
-        OUT.parent.mkdir(parents=True, exist_ok=True)
-        OUT.write_text(json.dumps(result, indent=2))
+        result = {"ik": bench_ik(512 if args.quick else 1024, reps)}
+        for row in measurements(result):
+            rows.append(args.out, {**row, **common})
         print_ik(result["ik"])
-        return
+        return 0
     result = {
-        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
-                    "jax": jax.__version__, "backend": jax.default_backend()},
         "batch": {"states": b, "candidates_per_state": n, "reps": reps},
         "samplers": bench_samplers(b, n, reps),
         "ik": bench_ik(512 if args.quick else 1024, reps),
         "birrt": bench_birrt(6 if args.quick else 12, budget=5.0),
     }
-    result["total_s"] = time.perf_counter() - t0
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps(result, indent=2))
+    total_s = time.perf_counter() - t0
+    for row in measurements(result):
+        rows.append(args.out, {**row, **common, "run_total_s": round(total_s, 1)})
     print(f"{'sampler':8} {'case':40} {'cand/s':>10} {'valid':>7} {'compile s':>9}")
-    for kind, rows in result["samplers"].items():
-        for r in rows:
+    for kind, found in result["samplers"].items():
+        for r in found:
             print(f"{kind:8} {r['case']:40} {r['candidates_per_s']:10.0f} "
                   f"{r['valid_fraction']:7.3f} {r['first_call_s']:9.1f}")
     print()
@@ -227,8 +249,10 @@ def main() -> None:
     for env, r in result["birrt"]["per_env"].items():
         print(f"{env:16} {r['queries']:7d} {r['solved']:6d} {r['straight_line']:6d} "
               f"{r['median_s']:9.4f} {r['p90_s']:7.4f}")
-    print(f"\nwrote {OUT} in {result['total_s']:.0f} s")
+    print(f"\nappended to {args.out} in {total_s:.0f} s; python -m benchmarks.report rebuilds "
+          "docs/results.md")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
