@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export XLA_FLAGS ?= --xla_force_host_platform_device_count=2
 
-.PHONY: venv sysdeps demo test lint bench clean
+.PHONY: venv sysdeps demo test lint report clean
 
 # Headless rendering needs EGL with Mesa's software rasteriser (Debian packages); installed when
 # missing and apt-get is usable (root), otherwise the command to run is printed.
@@ -38,7 +38,7 @@ demo: sysdeps $(STAMP)
 # printed when both are done. --durations: the log says which tests take CI's time.
 # The same kind of segfault, in JAX's cache write (compilation_cache.put_executable_and_time),
 # then killed the main process late in its run, in test_selfplay, in every run with one more
-# compile-heavy test before it (session 14; the module alone passes): so the main modules run as
+# compile-heavy test before it (the module alone passes): so the main modules run as
 # two processes, one after the other, the learning modules in the second.
 MJX_TESTS = tests/test_rollout.py tests/test_backend_agreement.py tests/test_sim_agreement.py
 LEARN_TESTS = tests/test_induction.py tests/test_learned_sampler.py tests/test_learning.py \
@@ -60,6 +60,10 @@ test: sysdeps $(STAMP)
 lint: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[dev]"
 	$(VENV)/bin/ruff check mjx_tamp envs learn tests benchmarks
+
+# Rebuilds docs/results.md, its plots and the README's results table from benchmarks/results/.
+report: $(STAMP)
+	$(PY) -m benchmarks.report
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .mjx-tests.log

@@ -32,7 +32,7 @@ knocked off the table falls on below it."""
 
 @dataclasses.dataclass(frozen=True)
 class SimOptions:
-    """Solver settings, chosen for MJX's cost (see README, "Simulation settings").
+    """Solver settings, chosen for MJX's cost (see docs/simulation.md).
 
     MJX always runs the full iteration count, so a few Newton iterations with a short line
     search are far cheaper than the defaults (100, 50); 10 / 10 keep contact onsets clean,

@@ -31,7 +31,7 @@ class OpKind(enum.Enum):
 
 
 class SlotKind(enum.Enum):
-    """The continuous parameters an operator needs (DESIGN.md, "Generic samplers")."""
+    """The continuous parameters an operator needs (docs/algorithm.md, generic samplers)."""
 
     GRASP = "grasp"  # end-effector pose in the object's frame
     PLACEMENT = "placement"  # object pose in the support's frame
@@ -176,7 +176,8 @@ def _v(*names: str) -> tuple[str, ...]:
 
 
 def basis_schemas() -> dict[str, Schema]:
-    """The basis operations of DESIGN.md. ``move`` is folded into each operator's trajectory."""
+    """The basis operations (docs/algorithm.md). ``move`` is folded into each operator's
+    trajectory."""
     grasp = Schema(
         "grasp", OpKind.GRASP, (("?o", ObjType.MOVABLE),),
         pre=(Lit(Pred.HAND_EMPTY), Lit(Pred.REACHABLE, _v("?o")), Lit(Pred.GRASPABLE, _v("?o"))),
