@@ -488,6 +488,71 @@ def _effects_hold(op: GroundOp, before: frozenset[Atom], after: frozenset[Atom],
     return effects_failure(op, before, after, q_before, end, scene) is None
 
 
+@dataclasses.dataclass(eq=False)
+class _Try:
+    """One try of a skeleton in continuous search: its random stream, its particles, the steps
+    it has passed, and the solve's sample count it adds to.
+
+    ``states`` (N,) and ``atoms`` (N) are the particles the current step ``k`` starts from;
+    ``rec_idx`` (N,) each particle's record among the previous step's survivors (-1 at the
+    first step); ``history`` per passed step its survivors' (parent record, StepPlan, sample
+    id); ``starts`` per step reached the particles it started from, kept for a backtrack."""
+
+    key: jax.Array
+    steps: list[tuple[GroundOp, dict[SlotKind, str]]]
+    stats: list[OpStats]
+    counter: SampleCounter
+    rolled: int
+    t0: float
+    states: State
+    atoms: list[frozenset[Atom]]
+    rec_idx: np.ndarray
+    backtracks: int
+    k: int = 0
+    history: list[list[tuple[int, StepPlan, int]]] = dataclasses.field(default_factory=list)
+    starts: list[tuple[State, list, np.ndarray]] = dataclasses.field(default_factory=list)
+
+    @classmethod
+    def start(cls, key: jax.Array, steps, stats: list[OpStats], counter: SampleCounter,
+              rolled: int, t0: float, init: State, atoms0: frozenset[Atom], n: int,
+              backtracks: int) -> _Try:
+        """A try whose N particles all stand in ``init``."""
+        states = State(np.repeat(init.qpos[None], n, 0), np.repeat(init.qvel[None], n, 0))
+        return cls(key, steps, stats, counter, rolled, t0, states, [atoms0] * n,
+                   np.full(n, -1), backtracks)
+
+    def split(self) -> jax.Array:
+        """A fresh key from the try's stream."""
+        self.key, sub = jax.random.split(self.key)
+        return sub
+
+
+@dataclasses.dataclass(eq=False)
+class _Step:
+    """One basis step of a try while it is searched, and the survivors its rounds found."""
+
+    op: GroundOp
+    slot: SlotKind
+    sampler_name: str
+    sampler: Sampler
+    st: OpStats
+    ready: np.ndarray  # (N,) the particles whose state meets the step's preconditions
+    last: bool
+    must_grasp: tuple[str, ...]  # objects the step must leave graspable for the next one
+    survivors: list[tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=list)
+    surv_atoms: list[frozenset[Atom]] = dataclasses.field(default_factory=list)
+    records: list[tuple[int, StepPlan, int]] = dataclasses.field(default_factory=list)
+
+    def summary(self) -> str:
+        """The progress line of the step's search."""
+        st = self.st
+        after = f", {st.not_graspable} left it ungraspable" if st.not_graspable else ""
+        again = f" (run {st.runs}; rolled out, drawn: all runs)" if st.runs > 1 else ""
+        return (f"  {self.op}{again}: {st.survived} survived of {st.rolled_out} rolled out "
+                f"({st.drawn} drawn, {st.sampler_rejected} invalid, {st.ik_rejected} no IK, "
+                f"{st.path_rejected} path blocked{after})")
+
+
 class Planner:
     """Plans in one scene. ``samplers`` maps sampler names to Sampler objects; the generic
     G, P and C are added under ``"generic"`` per slot kind unless given."""
@@ -624,8 +689,10 @@ class Planner:
             stats: list[OpStats] = []
             accounting.append(stats)
             per_variant[v].append(stats)
-            out, rolled, why = self._continuous(sub, init, atoms0, goal, steps, counter, stats,
-                                                rolled, t0, progress)
+            tr = _Try.start(sub, steps, stats, counter, rolled, t0, init, atoms0,
+                            cfg.particles, cfg.backtracks)
+            out, why = self._continuous(tr, init, goal, progress)
+            rolled = tr.rolled
             if out is not None:
                 return PlanResult(True, None, "solved", names, out[0], out[1], accounting,
                                   tried, counter.as_dict(), rolled, time.perf_counter() - t0,
@@ -664,9 +731,10 @@ class Planner:
         counter, stats = SampleCounter(), []
         key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed), attempt)
         spent = self.config.budget - (self.config.budget if budget is None else budget)
-        out, rolled, why = self._continuous(key, init, atoms0, goal, steps, counter, stats,
-                                            spent, t0, progress)
-        rolled -= spent
+        tr = _Try.start(key, steps, stats, counter, spent, t0, init, atoms0,
+                        self.config.particles, self.config.backtracks)
+        out, why = self._continuous(tr, init, goal, progress)
+        rolled = tr.rolled - spent
         names = [str(o) for o in skeleton]
         if out is not None:
             return PlanResult(True, None, "solved", names, out[0], out[1], [stats], [names],
@@ -678,133 +746,158 @@ class Planner:
         return PlanResult(False, failure, msg, [], [], None, [stats], [names],
                           counter.as_dict(), rolled, time.perf_counter() - t0)
 
-    def _continuous(self, key, init, atoms0, goal, steps, counter, stats, rolled, t0, progress):
-        cfg, scene = self.config, self.scene
-        n = cfg.particles
-        states = State(np.repeat(init.qpos[None], n, 0), np.repeat(init.qvel[None], n, 0))
-        atoms = [atoms0] * n
-        rec_idx = np.full(n, -1)
-        history: list[list[tuple[int, StepPlan]]] = []
-        # per step reached, the particles it starts from (kept for a backtrack to it)
-        starts: list[tuple[State, list, np.ndarray]] = []
-        backtracks, k = cfg.backtracks, 0
-        while k < len(steps):
-            op, names = steps[k]
-            if len(starts) == k:
-                starts.append((states, atoms, rec_idx))
-            slot = slot_of(op)
-            sname, sampler = self._samplers_for(names, slot)
-            if k == len(stats):
-                stats.append(OpStats(str(op), sname))
-            else:
-                stats[k].runs += 1
-            st = stats[k]
-            # planning-only atoms guide the skeleton search; here the step's own checks decide
-            need = op.pre - planning_atoms(op.pre)
-            ready = np.array([need <= symbolic_state(a) for a in atoms])
-            if not ready.any():
-                return None, rolled, None
-            last = k == len(steps) - 1
-            must_grasp = () if last else left_graspable(op, steps[k + 1][0])
-            surv_states, surv_atoms, records = [], [], []
-            for r in range(cfg.rounds):
-                if rolled >= cfg.budget:
-                    return None, rolled, Failure.BUDGET
-                if time.perf_counter() - t0 > cfg.time_limit_s:
-                    return None, rolled, Failure.TIMEOUT
-                st.rounds += 1
-                key, sub = jax.random.split(key)
-                ts = time.perf_counter()
-                pick = np.flatnonzero(ready)
-                batch = pick[np.resize(np.arange(len(pick)), n)]
-                width = cfg.round_width(r)
-                prop = self.proposer.propose(sub, op, states[batch], {slot: sampler}, counter,
-                                             min(width, cfg.budget - rolled))
-                st.propose_s += time.perf_counter() - ts
-                for f in ("drawn", "sampler_rejected", "ik_rejected", "path_rejected"):
-                    setattr(st, f, getattr(st, f) + prop.stats[f])
-                for f, v in prop.times.items():
-                    setattr(st, f, getattr(st, f) + v)
-                if prop.call is None:
-                    continue
-                tr = time.perf_counter()
-                res = self._rollout(scene, prop.call, cfg.backend)
-                st.rollout_s += time.perf_counter() - tr
-                m = prop.call.batch
-                st.rolled_out += m
-                rolled += m
-                te = time.perf_counter()
-                parents = batch[prop.parent]
-                end_q, end_v = np.asarray(res.state.qpos), np.asarray(res.state.qvel)
-                ids = self._next_id + np.arange(m)
-                self._next_id += m
-                good = np.zeros(m, bool)
-                for i in range(m):
-                    p = int(parents[i])
-                    good[i] = bool(res.ok[i]) and _effects_hold(
-                        op, atoms[p], res.atoms[i], states.qpos[p], State(end_q[i], end_v[i]),
-                        scene)
-                    good[i] &= not last or goal <= res.atoms[i]
-                if good.any() and must_grasp:
-                    key, sub = jax.random.split(key)
-                    shown = int(good.sum())
-                    good[good] = self._left_graspable(sub, must_grasp, op, init, end_q[good],
-                                                      end_v[good], steps[k + 1])
-                    st.not_graspable += shown - int(good.sum())
-                st.effects_s += time.perf_counter() - te
-                if self._recorder is not None:
-                    self._recorder(k, op, slot, states.qpos[parents], prop.values, good, ids)
-                for i in np.flatnonzero(good):
-                    p = int(parents[i])
-                    surv_states.append((end_q[i], end_v[i]))
-                    surv_atoms.append(atoms_after(op, atoms[p], res.atoms[i]))
-                    values = {kk: np.asarray(v[i]).round(6).tolist()
-                              for kk, v in prop.values.items()}
-                    records.append((int(rec_idx[p]), StepPlan(str(op), op.schema.name, op.args,
-                                                              prop.call.program[i], values,
-                                                              sname, int(res.steps[i])),
-                                    int(ids[i])))
-                if last and records and not cfg.collect_all:
-                    break
-                if len(records) >= cfg.survivors_needed:
-                    break
-            st.survived = len(records)
+    def _continuous(self, tr: _Try, init: State, goal: frozenset[Atom],
+                    progress: Callable[[str], None] | None
+                    ) -> tuple[tuple[list[StepPlan], State, list[int]] | None, Failure | None]:
+        """Searches the try's steps in turn: (plan steps, end state, winning sample ids) of the
+        first particle that reaches the goal, or None; and the failure that ended the solve's
+        search (budget or time), if one did."""
+        while tr.k < len(tr.steps):
+            step = self._begin_step(tr)
+            if not step.ready.any():
+                return None, None
+            why = self._search_step(tr, step, init, goal)
+            if why is not None:
+                return None, why
             if progress:
-                after = f", {st.not_graspable} left it ungraspable" if st.not_graspable else ""
-                again = f" (run {st.runs}; rolled out, drawn: all runs)" if st.runs > 1 else ""
-                progress(f"  {op}{again}: {st.survived} survived of {st.rolled_out} rolled out "
-                         f"({st.drawn} drawn, {st.sampler_rejected} invalid, "
-                         f"{st.ik_rejected} no IK, {st.path_rejected} path blocked{after})")
-            if not records:
-                if k == 0 or backtracks == 0:
-                    return None, rolled, None
-                # its start states may be what failed it: draw the steps before it again, one
-                # more of them each time this step fails
-                st.failed_runs += 1
-                backtracks -= 1
-                back = k - min(k, st.failed_runs)
-                if progress:
-                    progress(f"  back to {steps[back][0]} ({backtracks} backtracks left)")
-                del history[back:], starts[back + 1:]
-                states, atoms, rec_idx = starts[back]
-                k = back
+                progress(step.summary())
+            if not step.records:
+                if not self._backtrack(tr, step, progress):
+                    return None, None
                 continue
-            history.append(records)
-            if last:
-                steps_, end = self._extract(history, 0, surv_states[0])
-                winners = {sid for j in range(len(records))
-                           for sid in self._lineage(history, j)}
-                return (steps_, end, sorted(winners)), rolled, None
-            # from this try's key alone: seeded by the solve's running sample count, the
-            # resampling of one skeleton shifted with every sample spent on the others
-            key, sub = jax.random.split(key)
-            choice = np.asarray(jax.random.randint(sub, (n,), 0, len(records)))
-            states = State(np.stack([surv_states[c][0] for c in choice]),
-                           np.stack([surv_states[c][1] for c in choice]))
-            atoms = [surv_atoms[c] for c in choice]
-            rec_idx = choice
-            k += 1
-        return None, rolled, None
+            tr.history.append(step.records)
+            if step.last:
+                plan, end = self._extract(tr.history, 0, step.survivors[0])
+                winners = {sid for j in range(len(step.records))
+                           for sid in self._lineage(tr.history, j)}
+                return (plan, end, sorted(winners)), None
+            self._resample(tr, step)
+        return None, None
+
+    def _begin_step(self, tr: _Try) -> _Step:
+        """The try's step ``tr.k``: its sampler, its accounting, the particles ready for it."""
+        op, names = tr.steps[tr.k]
+        if len(tr.starts) == tr.k:
+            tr.starts.append((tr.states, tr.atoms, tr.rec_idx))
+        slot = slot_of(op)
+        sname, sampler = self._samplers_for(names, slot)
+        if tr.k == len(tr.stats):
+            tr.stats.append(OpStats(str(op), sname))
+        else:
+            tr.stats[tr.k].runs += 1
+        # planning-only atoms guide the skeleton search; here the step's own checks decide
+        need = op.pre - planning_atoms(op.pre)
+        ready = np.array([need <= symbolic_state(a) for a in tr.atoms])
+        last = tr.k == len(tr.steps) - 1
+        must_grasp = () if last else left_graspable(op, tr.steps[tr.k + 1][0])
+        return _Step(op, slot, sname, sampler, tr.stats[tr.k], ready, last, must_grasp)
+
+    def _search_step(self, tr: _Try, step: _Step, init: State, goal: frozenset[Atom]
+                     ) -> Failure | None:
+        """Rounds of candidates for the step until enough survive (or, at the last step, one
+        reaches the goal), or its rounds are spent; the budget or time failure that stops it."""
+        cfg = self.config
+        for r in range(cfg.rounds):
+            if tr.rolled >= cfg.budget:
+                return Failure.BUDGET
+            if time.perf_counter() - tr.t0 > cfg.time_limit_s:
+                return Failure.TIMEOUT
+            self._round(tr, step, cfg.round_width(r), init, goal)
+            if step.last and step.records and not cfg.collect_all:
+                break
+            if len(step.records) >= cfg.survivors_needed:
+                break
+        step.st.survived = len(step.records)
+        return None
+
+    def _round(self, tr: _Try, step: _Step, width: int, init: State, goal: frozenset[Atom]
+               ) -> None:
+        """One round: up to ``width`` candidates drawn from the ready particles, checked,
+        rolled out in one batch; those whose end states show the step's effects (and, at the
+        last step, the goal) join the step's survivors."""
+        cfg, scene, st, op = self.config, self.scene, step.st, step.op
+        n = cfg.particles
+        st.rounds += 1
+        sub = tr.split()
+        ts = time.perf_counter()
+        pick = np.flatnonzero(step.ready)
+        batch = pick[np.resize(np.arange(len(pick)), n)]
+        prop = self.proposer.propose(sub, op, tr.states[batch], {step.slot: step.sampler},
+                                     tr.counter, min(width, cfg.budget - tr.rolled))
+        st.propose_s += time.perf_counter() - ts
+        for f in ("drawn", "sampler_rejected", "ik_rejected", "path_rejected"):
+            setattr(st, f, getattr(st, f) + prop.stats[f])
+        for f, v in prop.times.items():
+            setattr(st, f, getattr(st, f) + v)
+        if prop.call is None:
+            return
+        tr_ = time.perf_counter()
+        res = self._rollout(scene, prop.call, cfg.backend)
+        st.rollout_s += time.perf_counter() - tr_
+        m = prop.call.batch
+        st.rolled_out += m
+        tr.rolled += m
+        te = time.perf_counter()
+        parents = batch[prop.parent]
+        end_q, end_v = np.asarray(res.state.qpos), np.asarray(res.state.qvel)
+        ids = self._next_id + np.arange(m)
+        self._next_id += m
+        good = np.zeros(m, bool)
+        for i in range(m):
+            p = int(parents[i])
+            good[i] = bool(res.ok[i]) and _effects_hold(
+                op, tr.atoms[p], res.atoms[i], tr.states.qpos[p], State(end_q[i], end_v[i]),
+                scene)
+            good[i] &= not step.last or goal <= res.atoms[i]
+        if good.any() and step.must_grasp:
+            sub = tr.split()
+            shown = int(good.sum())
+            good[good] = self._left_graspable(sub, step.must_grasp, op, init, end_q[good],
+                                              end_v[good], tr.steps[tr.k + 1])
+            st.not_graspable += shown - int(good.sum())
+        st.effects_s += time.perf_counter() - te
+        if self._recorder is not None:
+            self._recorder(tr.k, op, step.slot, tr.states.qpos[parents], prop.values, good, ids)
+        for i in np.flatnonzero(good):
+            p = int(parents[i])
+            step.survivors.append((end_q[i], end_v[i]))
+            step.surv_atoms.append(atoms_after(op, tr.atoms[p], res.atoms[i]))
+            values = {kk: np.asarray(v[i]).round(6).tolist() for kk, v in prop.values.items()}
+            step.records.append((int(tr.rec_idx[p]),
+                                 StepPlan(str(op), op.schema.name, op.args,
+                                          prop.call.program[i], values, step.sampler_name,
+                                          int(res.steps[i])),
+                                 int(ids[i])))
+
+    def _backtrack(self, tr: _Try, step: _Step, progress: Callable[[str], None] | None
+                   ) -> bool:
+        """After a step passed nothing: its start states may be what failed it, so the steps
+        before it are drawn again, one more of them each time this step fails. False where no
+        backtrack is left (or the step is the first)."""
+        if tr.k == 0 or tr.backtracks == 0:
+            return False
+        step.st.failed_runs += 1
+        tr.backtracks -= 1
+        back = tr.k - min(tr.k, step.st.failed_runs)
+        if progress:
+            progress(f"  back to {tr.steps[back][0]} ({tr.backtracks} backtracks left)")
+        del tr.history[back:], tr.starts[back + 1:]
+        tr.states, tr.atoms, tr.rec_idx = tr.starts[back]
+        tr.k = back
+        return True
+
+    def _resample(self, tr: _Try, step: _Step) -> None:
+        """The next step's N particles, drawn from this step's survivors with the try's own
+        key: seeded by the solve's running sample count, the resampling of one skeleton would
+        shift with every sample spent on the others."""
+        sub = tr.split()
+        choice = np.asarray(jax.random.randint(sub, (self.config.particles,), 0,
+                                               len(step.records)))
+        tr.states = State(np.stack([step.survivors[c][0] for c in choice]),
+                          np.stack([step.survivors[c][1] for c in choice]))
+        tr.atoms = [step.surv_atoms[c] for c in choice]
+        tr.rec_idx = choice
+        tr.k += 1
 
     def _left_graspable(self, key, objects: tuple[str, ...], op: GroundOp, init: State, qpos,
                         qvel, nxt: tuple[GroundOp, dict[SlotKind, str]] | None = None
