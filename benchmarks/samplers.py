@@ -23,10 +23,10 @@ import numpy as np
 
 import envs
 from mjx_tamp.geometry import Pose
-from mjx_tamp.robot import collision, ik, panda
+from mjx_tamp.robot import ik, panda
 from mjx_tamp.robot.birrt import BiRRTConfig, plan_birrt
 from mjx_tamp.samplers import contact_object, grasp_object, place_object
-from mjx_tamp.sim import State
+from mjx_tamp.sim import State, collision
 
 try:
     from benchmarks import rows

@@ -37,9 +37,10 @@ from mjx_tamp.robot.ik import IKConfig
 from mjx_tamp.samplers.base import SampleCounter, Sampler
 from mjx_tamp.samplers.trajectory import PushConfig, sample_push
 from mjx_tamp.sim import operators
+from mjx_tamp.sim.collision import make_checker
 from mjx_tamp.sim.scene import GRIPPER, Scene
 from mjx_tamp.sim.state import State
-from mjx_tamp.symbolic.operators import GroundOp, OpKind, SlotKind
+from mjx_tamp.symbolic.operators import GroundOp, OpKind, SlotKind, basis_schemas, ground_op
 
 
 @dataclasses.dataclass(frozen=True)
@@ -139,8 +140,6 @@ class Proposer:
         self._checkers: dict[tuple[str, ...], CollisionChecker] = {}
 
     def _checker(self, allowed: tuple[str, ...]) -> CollisionChecker:
-        from mjx_tamp.robot.collision import make_checker
-
         if allowed not in self._checkers:
             self._checkers[allowed] = make_checker(self.scene, self.scene.initial_qpos(),
                                                    allowed, self._arm_scene)
@@ -241,8 +240,6 @@ class Proposer:
                   particles: int = 64) -> tuple[str, ...]:
         """The ``objects`` of which some grasp drawn by ``sampler`` in ``state`` (one state)
         passes the cheap checks (sampler validity, IK, approach path)."""
-        from mjx_tamp.symbolic.operators import basis_schemas, ground_op
-
         states = State(np.repeat(np.asarray(state.qpos)[None], particles, 0),
                        np.repeat(np.asarray(state.qvel)[None], particles, 0))
         grasp = basis_schemas()["grasp"]
@@ -259,8 +256,6 @@ class Proposer:
         """Per state (M,), whether some grasp of ``obj`` drawn by ``sampler`` passes the cheap
         checks once the hand is free: the arm at ``home`` and the ``held`` objects (a tool,
         to be put down first) taken out of the scene."""
-        from mjx_tamp.symbolic.operators import basis_schemas, ground_op
-
         qpos = np.array(states.qpos, np.float64)
         qpos[:, self.scene.arm_qpos_adr] = home
         qpos[:, self.scene.finger_qpos_adr] = panda.FINGER_TRAVEL

@@ -34,7 +34,10 @@ from mjx_tamp.actions import Motion, Proposer, slot_of
 from mjx_tamp.errors import ConfigError, PlanningError, UnknownNameError
 from mjx_tamp.playback import stands_without_the_arm
 from mjx_tamp.robot.control import Program
+from mjx_tamp.samplers import ContactSampler, GraspSampler, PlacementSampler
 from mjx_tamp.samplers.base import Mixture, SampleCounter, Sampler
+from mjx_tamp.sim.collision import collision_scene
+from mjx_tamp.sim.rollout import rollout as default_rollout
 from mjx_tamp.sim.scene import Scene
 from mjx_tamp.sim.state import State
 from mjx_tamp.symbolic import (
@@ -45,7 +48,9 @@ from mjx_tamp.symbolic import (
     Pred,
     Schema,
     SlotKind,
+    abstract,
     basis_schemas,
+    graspable,
     ground_all,
     ground_op,
     leaning_on_hand,
@@ -56,6 +61,7 @@ from mjx_tamp.symbolic import (
     skeletons,
     symbolic_state,
 )
+from mjx_tamp.symbolic.search import movables
 
 _log = logging.getLogger(__name__)
 
@@ -404,7 +410,6 @@ def _distinct(gen, init: frozenset[Atom], macros: Mapping[str, Macro],
     alternatives), no step repeated back to back, and a step that changes no atom followed by
     one that acts on what it moved (inside macros too). A return to an earlier state is
     allowed here: putting a tool down between two mechanisms is a composition."""
-    from mjx_tamp.symbolic.search import movables
 
     seen = set()
     for skel in gen:
@@ -560,10 +565,6 @@ class Planner:
     def __init__(self, scene: Scene, config: PlannerConfig = PlannerConfig(),
                  samplers: Mapping[str, Mapping[SlotKind, Sampler]] | None = None,
                  rollout: Callable | None = None, recorder: Callable | None = None):
-        from mjx_tamp.robot.collision import collision_scene
-        from mjx_tamp.samplers import ContactSampler, GraspSampler, PlacementSampler
-        from mjx_tamp.sim.rollout import rollout as default_rollout
-
         self.scene, self.config = scene, config
         k = config.candidates
         generic = {SlotKind.GRASP: GraspSampler(n=k), SlotKind.PLACEMENT: PlacementSampler(n=k),
@@ -596,8 +597,6 @@ class Planner:
         which a generic grasp passes the cheap checks. Kept per state and seed: self-play and
         the sequential baseline search one initial state many times, and the grasp checks cost
         seconds."""
-        from mjx_tamp.symbolic import abstract, graspable
-
         q = np.asarray(init.qpos, np.float64)
         memo = (q.tobytes(), self.config.seed)
         if memo not in self._initial:

@@ -12,10 +12,10 @@ import envs
 from mjx_tamp.actions import Motion, Proposer
 from mjx_tamp.planner import Planner, PlannerConfig
 from mjx_tamp.robot import ik
-from mjx_tamp.robot.collision import collision_scene
 from mjx_tamp.robot.control import segment_times
 from mjx_tamp.samplers import ContactSampler, GraspSampler
 from mjx_tamp.samplers.base import SampleCounter, Samples
+from mjx_tamp.sim.collision import collision_scene
 from mjx_tamp.sim.operators import Timing
 from mjx_tamp.sim.state import State
 from mjx_tamp.symbolic import SlotKind, basis_schemas, ground_op

@@ -13,6 +13,7 @@ it is what :data:`POS_TOL` leaves room for.
 """
 
 import dataclasses
+import functools
 
 import numpy as np
 import pytest
@@ -25,7 +26,12 @@ from mjx_tamp.symbolic.operators import OpKind
 POS_TOL = 0.02  # m, as in test_rollout: float32 MJX vs float64 native after contact
 KEY_PREDS = ("holding", "hand-empty", "on")
 BASIS_KINDS = set(OpKind) - {OpKind.MACRO}
-KINDS_SEEN: set[OpKind] = set()
+
+
+@functools.cache
+def teacher_run(env: str):
+    """The teacher's demonstration of ``env`` (simulated once per process, shared by tests)."""
+    return demonstrate(env)[1]
 
 
 def key_atoms(atoms) -> set:
@@ -35,7 +41,7 @@ def key_atoms(atoms) -> set:
 @pytest.mark.slow
 @pytest.mark.parametrize("env", envs.ALL)
 def test_teacher_steps_agree_between_backends(env):
-    _, run = demonstrate(env)
+    run = teacher_run(env)
     scene = run.problem.scene
     n_wp = max(c.program.n_waypoints for c in run.calls)
     for i, call in enumerate(run.calls):
@@ -51,12 +57,10 @@ def test_teacher_steps_agree_between_backends(env):
             assert np.abs(a - b).max() < POS_TOL, (step, obj, a, b)
         assert key_atoms(nat.atoms[0]) == key_atoms(mjx_.atoms[0]), (
             step, sorted(map(str, key_atoms(nat.atoms[0]) ^ key_atoms(mjx_.atoms[0]))))
-        KINDS_SEEN.add(call.kind)
 
 
 @pytest.mark.slow
 def test_the_teachers_cover_every_operator_kind():
-    """Runs after the agreement tests (file order): together they compared every kind."""
-    if len(KINDS_SEEN) == 0:
-        pytest.skip("the agreement tests did not run")
-    assert KINDS_SEEN == BASIS_KINDS, sorted(k.name for k in BASIS_KINDS - KINDS_SEEN)
+    """The agreement tests compare every basis operator kind: the teachers use each."""
+    seen = {call.kind for env in envs.ALL for call in teacher_run(env).calls}
+    assert seen == BASIS_KINDS, sorted(k.name for k in BASIS_KINDS - seen)

@@ -11,9 +11,10 @@ import pytest
 import envs
 from mjx_tamp.errors import ConfigError, ParameterError, UnknownNameError
 from mjx_tamp.geometry import Pose
-from mjx_tamp.robot import collision, ik, panda
+from mjx_tamp.robot import ik, panda
 from mjx_tamp.robot.birrt import BiRRTConfig, PlanStatus, plan_birrt, resample, shortcut
 from mjx_tamp.samplers import plan_to_pose
+from mjx_tamp.sim import collision
 
 FINE = 0.005  # rad: the re-check resolution, four times finer than the planner's
 DOWN = np.stack([[-1.0, 0, 0], [0, 1.0, 0], [0, 0, -1.0]], 1)  # top-down TCP (columns x, y, z)

@@ -226,7 +226,7 @@ def test_learned_grasps_concentrate_where_the_successes_were(hook, fitted):
 
 def test_the_planner_accepts_a_learned_sampler(hook, fitted):
     from mjx_tamp.actions import Proposer
-    from mjx_tamp.robot.collision import collision_scene
+    from mjx_tamp.sim.collision import collision_scene
     from mjx_tamp.symbolic import basis_schemas, ground_op
 
     model, _ = fitted

@@ -27,7 +27,7 @@ __all__ = [
 # isort: split
 # Batched IK, collision checking and BiRRT.
 from mjx_tamp.robot.birrt import BiRRTConfig, MotionPlan, PlanStatus, plan_birrt, resample, shortcut
-from mjx_tamp.robot.collision import CollisionChecker, collision_scene, make_checker
+from mjx_tamp.robot.collision import CollisionChecker
 from mjx_tamp.robot.ik import IKConfig, IKResult, fk, fk_pose, jacobian, solve_ik
 
 __all__ += [
@@ -38,11 +38,9 @@ __all__ += [
     "MotionPlan",
     "PlanStatus",
     "plan_birrt",
-    "collision_scene",
     "fk",
     "fk_pose",
     "jacobian",
-    "make_checker",
     "resample",
     "shortcut",
     "solve_ik",

@@ -1,7 +1,8 @@
 """Arm collision checking with MuJoCo's native collision detection.
 
-The checker compiles the scene once more with the arm's link capsules colliding
-(``SceneSpec(..., arm_collides=True)``) and then rewrites the copy's contact bits so that only
+A checker (built from a scene by :func:`mjx_tamp.sim.collision.make_checker`) holds a copy of
+the scene compiled with the arm's link capsules colliding (``SceneSpec(..., arm_collides=True)``)
+whose contact bits are rewritten the copy's contact bits so that only
 robot-versus-obstacle pairs are ever tested: the robot (arm links, hand, fingers) collides with
 the table, the fixtures and the movable objects, except the ``allowed`` ones (the held object and
 the object to contact), which are ignored entirely, as are obstacle-obstacle pairs (objects
@@ -11,18 +12,10 @@ left to the joint limits.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
-from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
-
-from mjx_tamp.errors import ParameterError, UnknownNameError
-from mjx_tamp.robot import panda
-
-if TYPE_CHECKING:  # mjx_tamp.sim imports mjx_tamp.robot; import it lazily to keep no cycle
-    from mjx_tamp.sim.scene import Scene
 
 PENETRATION_TOL = 1e-4
 """A contact counts as a collision when its signed distance is below minus this (m)."""
@@ -71,41 +64,3 @@ class CollisionChecker:
         path = np.asarray(path)
         return not self.collides(path[0]) and all(
             self.segment_free(path[i], path[i + 1], resolution) for i in range(len(path) - 1))
-
-
-def collision_scene(scene: Scene) -> Scene:
-    """``scene`` recompiled with the arm's links colliding."""
-    from mjx_tamp.sim.scene import build_scene
-
-    return build_scene(dataclasses.replace(scene.spec, arm_collides=True))
-
-
-def make_checker(scene: Scene, qpos: np.ndarray, allowed: tuple[str, ...] = (),
-                 arm_scene: Scene | None = None) -> CollisionChecker:
-    """A checker for the arm among the bodies of ``scene`` at ``qpos`` (nq,).
-
-    ``allowed``: movable objects the robot may touch (the held object, the object to contact).
-    ``arm_scene``: a precompiled :func:`collision_scene` of ``scene`` (compiled here if None).
-    """
-    qpos = np.asarray(qpos, np.float64)
-    if qpos.shape != (scene.nq,):
-        raise ParameterError(f"qpos must have shape ({scene.nq},), got {qpos.shape}")
-    for name in allowed:
-        if name not in scene.object_names:
-            raise UnknownNameError("allowed object", name, scene.object_names)
-    arm_scene = arm_scene or collision_scene(scene)
-    model = copy.deepcopy(arm_scene.model)
-    robot_bodies = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in
-                    [f"link{i}" for i in range(panda.N_ARM + 1)] +
-                    ["hand", "left_finger", "right_finger"]}
-    ignored = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in allowed}
-    for g in range(model.ngeom):
-        body = int(model.geom_bodyid[g])
-        if body in robot_bodies:  # robot: tested against obstacles only
-            model.geom_contype[g], model.geom_conaffinity[g] = 0, 1
-        elif body in ignored:
-            model.geom_contype[g], model.geom_conaffinity[g] = 0, 0
-        else:  # obstacle: table, fixtures, other objects, the floor
-            model.geom_contype[g], model.geom_conaffinity[g] = 1, 0
-    return CollisionChecker(model, mujoco.MjData(model), qpos.copy(), arm_scene.arm_qpos_adr,
-                            tuple(allowed))

@@ -41,6 +41,7 @@ import numpy as np
 
 from mjx_tamp.errors import ConfigError, ParameterError, check_choice
 from mjx_tamp.robot.control import Program, reference_ctrl
+from mjx_tamp.sim.cache import enable_compilation_cache, not_written
 from mjx_tamp.sim.operators import OperatorCall
 from mjx_tamp.sim.scene import Scene
 from mjx_tamp.sim.state import State
@@ -424,9 +425,6 @@ def _replicated(scene: Scene, limits: Limits, ndev: int, settings: SimSettings):
 def _compiled(scene: Scene, limits: Limits, chunk: int, n_wp: int, batching: Batching,
               settings: SimSettings):
     """(compiled function, compile seconds: 0 when reused) for this scene structure and sizes."""
-
-    from mjx_tamp.sim.cache import enable_compilation_cache, not_written
-
     enable_compilation_cache()
     mx = mjx_model(scene, settings)
     ndev = _ndev(chunk)

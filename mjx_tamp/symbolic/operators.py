@@ -19,6 +19,7 @@ import itertools
 from collections.abc import Iterable, Mapping
 
 from mjx_tamp.errors import ConfigError, UnknownNameError
+from mjx_tamp.sim.scene import GRIPPER
 from mjx_tamp.symbolic.atoms import ARITY, Atom, Pred
 
 
@@ -159,8 +160,6 @@ def ground(schema: Schema, objects: Mapping[ObjType, Iterable[str]]) -> list[Gro
 
 def object_types(scene) -> dict[ObjType, tuple[str, ...]]:
     """The objects of a :class:`~mjx_tamp.sim.Scene` by type."""
-    from mjx_tamp.sim.scene import GRIPPER
-
     supports = tuple(n for n in scene.body_names if n != GRIPPER)
     return {ObjType.MOVABLE: scene.object_names, ObjType.TOOL: scene.object_names,
             ObjType.SUPPORT: supports, ObjType.GRIPPER: (GRIPPER,)}

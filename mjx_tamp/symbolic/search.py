@@ -20,7 +20,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 
 from mjx_tamp.errors import ConfigError
 from mjx_tamp.symbolic.atoms import Atom
-from mjx_tamp.symbolic.operators import GroundOp
+from mjx_tamp.symbolic.operators import GroundOp, ObjType
 
 Heuristic = Callable[[frozenset[Atom], frozenset[Atom], Sequence[GroundOp]], float]
 
@@ -58,8 +58,6 @@ def h_add(state, goal, ops) -> float:
 
 
 def movables(op: GroundOp) -> tuple[str, ...]:
-    from mjx_tamp.symbolic.operators import ObjType
-
     return tuple(a for a, (_, t) in zip(op.args, op.schema.params, strict=True)
                  if t is not ObjType.SUPPORT)
 
