@@ -192,14 +192,17 @@ def dls_refine(q0: Array, target_pos: Array, target_rot: Array, iterations: int,
 
 @functools.partial(jax.jit, static_argnames=("config",))
 def _solve_chunk(key: Array, pos: Array, quat: Array, seed: Array, base_pos: Array,
-                 config: IKConfig) -> IKResult:
-    """One chunk: pos (C, 3), quat (C, 4), seed (C, 7) -> IKResult with leading C."""
+                 iterations: Array, config: IKConfig) -> IKResult:
+    """One chunk: pos (C, 3), quat (C, 4), seed (C, 7) -> IKResult with leading C.
+
+    ``iterations`` is an argument, not part of the static ``config``: configurations that
+    differ only in it (the planner's first and follow-up solves) share one compiled program."""
     c, r = pos.shape[0], config.restarts
     rot = quat_to_matrix(quat / jnp.linalg.norm(quat, axis=-1, keepdims=True))
     lo, hi = _LO + config.limit_margin, _HI - config.limit_margin
     rand = jax.random.uniform(key, (c, r - 1, panda.N_ARM), minval=lo, maxval=hi)
     q0 = jnp.concatenate([seed[:, None], rand], 1)  # (C, R, 7)
-    refine = jax.vmap(jax.vmap(lambda q, p, m: dls_refine(q, p, m, config.iterations, config,
+    refine = jax.vmap(jax.vmap(lambda q, p, m: dls_refine(q, p, m, iterations, config,
                                                           base_pos),
                                in_axes=(0, None, None)))
     q = refine(q0, pos, rot)
@@ -273,9 +276,11 @@ def _solve_padded(key: Array, pos: np.ndarray, quat: np.ndarray, seed: np.ndarra
     pad = lambda x: np.concatenate([x, np.repeat(x[:1], n - b, 0)])  # noqa: E731
     pos, quat, seed = pad(pos), pad(quat), pad(seed)
     keys = jax.random.split(key, n // config.chunk)
+    iterations = np.int32(config.iterations)
+    shared = dataclasses.replace(config, iterations=1, seed_first=True)  # not read by a chunk
     parts = [
         _solve_chunk(keys[i], pos[s:s + config.chunk], quat[s:s + config.chunk],
-                     seed[s:s + config.chunk], base, config)
+                     seed[s:s + config.chunk], base, iterations, shared)
         for i, s in enumerate(range(0, n, config.chunk))
     ]
     # Joined and cut in NumPy: a jnp slice compiles anew for every batch size b.
