@@ -35,6 +35,7 @@ import subprocess
 from pathlib import Path
 
 from benchmarks import rows
+from benchmarks.report import scrub
 
 FOLD_FROM = "bbca343919eecea3bf61eaf087f0043fe66f917f"
 """The commit whose ``benchmarks/results/*.json`` were folded."""
@@ -239,6 +240,18 @@ FOLDERS = {"planning": fold_planning, "learned_vs_generic": fold_learned_vs_gene
            "samplers": fold_samplers, "placement_decode": fold_placement_decode}
 
 
+def scrubbed(value):
+    """``value`` with every string in it rid of numbered work-period labels (the old files'
+    notes named the work period that measured them; the repository does not)."""
+    if isinstance(value, str):
+        return scrub(value)
+    if isinstance(value, dict):
+        return {k: scrubbed(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [scrubbed(v) for v in value]
+    return value
+
+
 def fold() -> dict[str, list[dict]]:
     """Every old file's rows, by benchmark, in the order measured."""
     logs: dict[str, list[tuple]] = {b: [] for b in FOLDERS}
@@ -247,6 +260,7 @@ def fold() -> dict[str, list[dict]]:
         bench = benchmark_of(stem)
         commit, committed = provenance(name)
         for i, row in enumerate(FOLDERS[bench](name, load(name))):
+            row = scrubbed(row)
             row.update(variant=stem, source=name, commit=None, recorded_in_commit=commit,
                        run_started=None)
             row["date"] = row["date"] or committed
