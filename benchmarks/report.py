@@ -23,6 +23,7 @@ import ast
 import json
 import re
 import shlex
+import statistics
 import sys
 from pathlib import Path
 
@@ -35,10 +36,11 @@ except ModuleNotFoundError:  # run as a file
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 BENCHES = ("planning", "learned_vs_generic", "composition", "rollout_throughput", "samplers",
-           "placement_decode")
+           "placement_decode", "solve_profile")
 TITLES = {"planning": "Planning", "learned_vs_generic": "Learned vs generic samplers",
           "composition": "Composition", "rollout_throughput": "Rollout throughput",
-          "samplers": "Samplers, IK and BiRRT", "placement_decode": "Placement decoding"}
+          "samplers": "Samplers, IK and BiRRT", "placement_decode": "Placement decoding",
+          "solve_profile": "Where a solve's time goes"}
 BEGIN, END = "<!-- results-at-a-glance:begin -->", "<!-- results-at-a-glance:end -->"
 
 
@@ -417,9 +419,38 @@ def split_tables(bench, picked, head, cells, measured) -> list:
     return tables
 
 
+PROFILE_PHASES = ("wall_s", "planner_s", "physics_s", "sample_s", "ik_s", "path_s",
+                  "effects_s", "compile_s", "render_s", "pipeline_efficiency")
+
+
+def profile_tables(found: list[dict], bench: str) -> tuple[list, dict]:
+    """Medians per task, sampler and process over the latest run of each."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in found:
+        groups.setdefault((r["task"], r["sampler"], r["process"], variant_of(r, bench)),
+                          []).append(r)
+    t = Table(bench, ["task", "sampler", "process", "solved", "median samples",
+                      *(f"median {c[:-2] if c.endswith('_s') else 'efficiency'}"
+                        + (" s" if c.endswith("_s") else "") for c in PROFILE_PHASES)])
+    for key in sorted(groups, key=lambda k: (k[0], k[1], k[2] != "cold", k[3] or "")):
+        rs = groups[key]
+        latest = [r for r in rs if r.get("run_started") == rs[-1].get("run_started")]
+        med = [statistics.median([r[c] for r in latest if r.get(c) is not None] or [None])
+               if any(r.get(c) is not None for r in latest) else None
+               for c in ("samples", *PROFILE_PHASES)]
+        t.add(latest[-1], [key[0], key[1], key[2],
+                           f"{sum(r['solved'] for r in latest)}/{len(latest)}", *med], latest)
+    t.intro = ("`cold`: a fresh `mjx-tamp solve` process, launch to exit; `warm`: the same "
+               "solve in a process that has solved the task before. compile overlaps the "
+               "phases before it (JAX traces and compiles inside them); efficiency is physics "
+               "over planner.\n")
+    return [("Medians per task, sampler and process", t)], {}
+
+
 TABLES = {"planning": planning_tables, "learned_vs_generic": lvg_tables,
           "composition": composition_tables, "rollout_throughput": rollout_tables,
-          "samplers": sampler_tables, "placement_decode": placement_tables}
+          "samplers": sampler_tables, "placement_decode": placement_tables,
+          "solve_profile": profile_tables}
 
 
 # ------------------------------------------------------------------------------ at a glance

@@ -129,7 +129,7 @@ def render_replay(scene: Scene, replay: Replay, gif: str | Path | None = None,
     traj = replay.trajectory
     out = {}
     if gif is not None:
-        with Renderer(scene, *size) as r:
+        with Renderer(scene, *size, draft=True) as r:
             every = max(1, int(round(speed / (fps * traj.dt))))
             frames = [r.frame(State(q, v)) for q, v in zip(traj.qpos[::every],
                                                            traj.qvel[::every], strict=True)]

@@ -22,16 +22,32 @@ def _camera(lookat=(0.5, 0.0, 0.1), distance=1.7, azimuth=120.0, elevation=-28.0
     return cam
 
 
-class Renderer:
-    """Renders states of one scene; reuse it for many frames (the GL context is costly)."""
+DRAFT_SHADOW = 1024
+"""Shadow map size (texels a side) of a draft renderer (MuJoCo's default is 4096, the
+scenes' 2048)."""
 
-    def __init__(self, scene: Scene, width: int = 640, height: int = 480, **camera):
+
+class Renderer:
+    """Renders states of one scene; reuse it for many frames (the GL context is costly).
+
+    ``draft``: no multisampling and a coarser shadow map, for the many frames of a GIF: with
+    Mesa's software rasteriser a frame then costs less than half as much, at the price of
+    slightly jagged edges."""
+
+    def __init__(self, scene: Scene, width: int = 640, height: int = 480, draft: bool = False,
+                 **camera):
+        quality = scene.model.vis.quality
+        kept = quality.offsamples, quality.shadowsize
+        if draft:  # read when the GL context is made: set for it, then put back
+            quality.offsamples, quality.shadowsize = 0, DRAFT_SHADOW
         try:
             self._r = mujoco.Renderer(scene.model, height=height, width=width)
         except Exception as exc:  # no GL: say what to install instead of a ctypes traceback
             raise MjxTampError(
                 f"offscreen rendering failed ({exc}); install libegl1 and libgl1 and set "
                 "MUJOCO_GL=egl (or osmesa with libosmesa6)") from exc
+        finally:
+            quality.offsamples, quality.shadowsize = kept
         self._scene = scene
         self._data = mujoco.MjData(scene.model)
         self._cam = _camera(**camera)
