@@ -71,12 +71,10 @@ MOVED = 0.01
 GRASP_CHECK_DRAWS = 32
 """Generic grasps drawn per rolled-out state to confirm that a step left an object graspable
 (:func:`left_graspable`): one valid in 32 means roughly 3% of grasps are, enough for the next
-step to find some. It misses states with fewer: of 32 states of the lever's tipped board
-(~0.5% valid) 32 draws passed 53%, 128 draws 97% (0.3 s and 1.0 s for the 32 states); but with
-128 the learned poke_slope_blocker solve at seed 0 kept cubes barely out of the tunnel, whose
-grasps then failed, and spent its 8,000 samples (with 32: solved at try 103). Where the next
-step grasps the object with a learned sampler, as many of its draws count too: of 16 plates
-overhanging the edge by 4 cm, 32 generic draws passed 4, with the learned grasp's 15."""
+step to find some. More draws would also pass states where only a sliver of grasps is valid
+(a cube barely out of a tunnel), whose grasps then fail at the next step. Where the next step
+grasps the object with a learned sampler, as many of its draws count too: it finds the grasps
+generic draws miss."""
 MAX_VARIANTS = 4
 """Sampler variants of one skeleton (:func:`sampler_variants`) its tries choose from."""
 SEGMENTATIONS = 256
@@ -362,9 +360,9 @@ def untrained_steps(seq: Sequence[GroundOp], macros: Mapping[str, Macro],
                     basis: Mapping[str, Schema],
                     samplers: Mapping[str, Mapping[SlotKind, Sampler]]) -> int:
     """The steps of ``seq`` whose learned sampler's training never bound an object where the
-    step has it (the sampler's ``trained_on``): the hook, trained on the L-stick and asked to
-    pull with a wooden stick, proposed almost only pulls that failed the cheap checks, where
-    the poke, trained on that stick, kept 18 of 64."""
+    step has it (the sampler's ``trained_on``): a sampler asked about an object it never saw
+    (the L-stick-trained hook pulling with a wooden stick) proposes mostly candidates that
+    fail the cheap checks."""
     n = 0
     for op in seq:
         for step, names in expand(op, macros, basis):
@@ -630,31 +628,25 @@ class Planner:
         failure = Failure.NO_SKELETON
         # A round searches the first max_skeletons skeletons found (shortest first), in the
         # order given below; when all have failed the next round searches them again with
-        # fresh samples, and max_skeletons more, until the budget is spent (a fixed pool kept a
-        # learned composition that ranked 13th out of reach for 262 tries).
+        # fresh samples, and max_skeletons more, until the budget is spent (a fixed pool would
+        # keep a skeleton ranked past it out of reach for good).
         s0 = symbolic_state(atoms0)
         gen = _distinct(skeletons(s0, goal, ops, cfg.max_skeleton_length), s0, macro_map,
                         self.basis)
         # Each try of a found skeleton takes the variant of :func:`next_variant`: the same one
         # after a try that failed at its last step, else the best of the others. (Taken in
-        # turn, a composition whose first try failed at its last step waited four rounds, the
-        # pool growing by max_skeletons each, for its next try with the same samplers: in 3 of
-        # 20 learned edge_lever solves, the budget ran out first, though that variant solved 3
-        # of 4 tries at one of those seeds. Always the best estimate, a variant that got far
-        # once kept every try while failing early: poke_slope_blocker seed 13 gave all 7 of
-        # its composition's tries to a hook pull that passed 2 of 7, not to the poke that
-        # reached the last step at 3 of 3 tries alone.)
+        # turn, a variant that failed only at its last step would wait rounds for its next
+        # try; always the best estimate, a variant that got far once would keep every try
+        # while failing early, and the others would never be tried.)
         by_steps = by_basis_steps(ops, macro_map, self.basis)
         found: list[list[list[GroundOp]]] = []
         variant_tries: list[list[list[list[OpStats]]]] = []
         last_variant: list[int | None] = []
         # Each round tries the pool's skeletons by how many learned steps they leave to
         # objects their samplers never saw in training (:func:`untrained_steps`), fewest first,
-        # then in the order found: poke_slope_blocker's composition came 8th, after skeletons
-        # that pulled the cube out with the L-stick-trained hook's samplers on the wooden stick,
-        # or placed it on the slope with no blocker there (center_of_mass's placement, trained
-        # onto a block), and failed: at their last step, after 384 rollouts, when the pull
-        # was the poke's.
+        # then in the order found: skeletons whose learned samplers act on objects they never
+        # saw (a hook's pull with the poke's stick, a placement trained onto a block used on
+        # a slope) come after those whose samplers know their objects.
         untrained: list[int] = []
         pool, j, order = cfg.max_skeletons, 0, []
         while True:

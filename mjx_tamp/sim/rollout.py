@@ -4,8 +4,8 @@ One interface, :func:`rollout`, three backend choices (a parameter, never a glob
 
 - ``mjx``: ``jax.jit`` over a fixed-size chunk of samples, sharded over the local devices with
   ``jax.shard_map``; each device batches its share with ``jax.vmap`` (accelerators) or runs it
-  sample by sample with ``lax.map`` (the CPU default: vmapped MJX steps measured 20-80x slower
-  per sample than unbatched ones on this 2-core CPU), see :class:`Batching`. Inside, a
+  sample by sample with ``lax.map`` (the CPU default: on a CPU a vmapped MJX step costs far
+  more per sample than an unbatched one), see :class:`Batching`. Inside, a
   ``lax.while_loop`` over blocks of ``BLOCK_STEPS``
   control steps (each block a ``lax.scan`` of ``mjx.step``) runs until every sample of the chunk
   has failed, come to rest or timed out. The MJX model is an *argument* of the compiled function,
@@ -312,7 +312,7 @@ def _mesh(ndev: int):
 class Batching(enum.Enum):
     """How a device runs its share of a chunk: ``vmap`` (one batched program, the accelerator
     path) or ``map`` (``lax.map``: the samples one after another, much faster on a CPU, where
-    vmapped MJX steps cost 20-80x more per sample than unbatched ones; see the benchmarks)."""
+    vmapped MJX steps cost many times more per sample than unbatched ones; docs/results.md)."""
 
     VMAP = "vmap"
     MAP = "map"
