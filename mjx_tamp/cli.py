@@ -85,16 +85,19 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     learned = runs["learned"]
     print(f"\n== summary: {args.task}, seed {args.seed} ==")
     for sampler, sol in runs.items():
-        r = sol.result
+        r, t = sol.result, sol.record["timings"]
         what = " -> ".join(r.skeleton) if r.success else f"no plan ({r.failure.name.lower()})"
+        jit = sum(t["jax"].get(k, 0.0) for k in ("trace_s", "lower_s", "compile_s"))
         print(f"  {sampler:<8} {what}\n           {r.rolled_out} samples rolled out, "
-              f"{r.wall_s:.1f} s of search" + (", replay reaches the goal" if sol.solved else ""))
+              f"{r.wall_s:.1f} s of search ({t['physics_s']:.1f} s of physics, at most "
+              f"{jit:.1f} s of JAX tracing and compiling)"
+              + (", replay reaches the goal" if sol.solved else ""))
     if "generic" in runs and learned.solved:
         g = runs["generic"].result
         if runs["generic"].solved:
             print(f"  learned mechanisms: {g.rolled_out / max(1, learned.result.rolled_out):.1f}x "
-                  f"fewer samples, {g.wall_s / max(learned.result.wall_s, 1e-9):.1f}x less time "
-                  f"(one seed; docs/results.md has the benchmarks)")
+                  f"fewer samples on this seed (the first solve of a process pays most of the "
+                  f"compiling; docs/results.md has the benchmarks)")
         else:
             print(f"  generic samplers found no plan within {args.generic_limit:.0f} s "
                   f"({g.rolled_out} samples)")
