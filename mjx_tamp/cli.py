@@ -87,10 +87,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     for sampler, sol in runs.items():
         r, t = sol.result, sol.record["timings"]
         what = " -> ".join(r.skeleton) if r.success else f"no plan ({r.failure.name.lower()})"
-        jit = sum(t["jax"].get(k, 0.0) for k in ("trace_s", "lower_s", "compile_s"))
         print(f"  {sampler:<8} {what}\n           {r.rolled_out} samples rolled out, "
               f"{r.wall_s:.1f} s of search ({t['physics_s']:.1f} s of physics, at most "
-              f"{jit:.1f} s of JAX tracing and compiling)"
+              f"{t['jax']['seconds']:.1f} s of JAX tracing and compiling)"
               + (", replay reaches the goal" if sol.solved else ""))
     if "generic" in runs and learned.solved:
         g = runs["generic"].result

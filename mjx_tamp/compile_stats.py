@@ -89,7 +89,7 @@ class CompileStats:
 
     def to_json(self) -> dict:
         return {"executables": self.executables, "fresh_compiles": self.fresh_compiles,
-                "traces": self.counts.get("trace", 0),
+                "traces": self.counts.get("trace", 0), "seconds": round(self.seconds, 3),
                 **{f"{k}_s": round(v, 3) for k, v in sorted(self.durations.items())}}
 
 

@@ -19,6 +19,7 @@ from typing import Protocol
 from mjx_tamp.compile_stats import CompileStats
 from mjx_tamp.planner import Planner, PlannerConfig, PlanResult
 from mjx_tamp.playback import Replay, render_replay, replay_plan
+from mjx_tamp.sim.cache import enable_compilation_cache
 from mjx_tamp.sim.scene import Scene
 from mjx_tamp.sim.state import State
 from mjx_tamp.symbolic import Atom, Macro
@@ -71,8 +72,6 @@ def solve(problem: ProblemLike, macros: Sequence[Macro] = (),
     Returns:
         The :class:`Solution`.
     """
-    from mjx_tamp.sim.cache import enable_compilation_cache
-
     enable_compilation_cache()
     t0 = time.perf_counter()
     with CompileStats() as jit:
