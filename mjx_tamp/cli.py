@@ -7,6 +7,7 @@ package (lazily, inside the commands), so the library itself stays free of any m
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -168,25 +169,25 @@ def _solve_all(args: argparse.Namespace) -> list:
     seeds = parse_seeds(args.seeds) if args.seeds is not None else [args.seed]
     for name in args.env:
         envs.get(name)  # an unknown name fails before any solve
-    batch = batch_settings(args)
+    base = PlannerConfig(particles=args.particles, budget=args.budget, backend=args.backend,
+                         rounds=args.rounds, max_skeleton_length=args.max_length,
+                         time_limit_s=args.time_limit, **batch_settings(args))
     backend, why = choose_backend(args.backend)
-    many = len(args.env) * len(seeds) > 1
+    # one solve writes into --out itself; several, each into a subdirectory of it
+    one_dir = args.out is not None and len(args.env) * len(seeds) == 1
+    root = Path(args.out or "out")
     rows = []
     for name in args.env:
         macros, samplers = [], None
+        if args.mode == "macro":  # loaded once per task, for all its seeds
+            ckpt = {name: args.checkpoint} if args.checkpoint else None
+            macros, samplers = mechanism_macros(name, args.sampler == "learned",
+                                                base.candidates, ckpt)
         for seed in seeds:
             problem = envs.make(name, args.obj, seed)
-            config = PlannerConfig(particles=args.particles, budget=args.budget,
-                                   backend=args.backend, seed=seed, rounds=args.rounds,
-                                   max_skeleton_length=args.max_length,
-                                   time_limit_s=args.time_limit, **batch)
-            if args.mode == "macro" and not macros:
-                ckpt = {name: args.checkpoint} if args.checkpoint else None
-                macros, samplers = mechanism_macros(name, args.sampler == "learned",
-                                                    config.candidates, ckpt)
+            config = dataclasses.replace(base, seed=seed)
             tag = f"{name}_{problem.variant}_s{seed}"
-            out = Path(args.out) / tag if args.out and many else Path(args.out or Path("out") /
-                                                                         tag)
+            out = root if one_dir else root / tag
             print(f"solving {name} (object {problem.variant}, seed {seed}), goal "
                   f"{' '.join(sorted(str(a) for a in problem.goal))}; {args.mode} operators, "
                   f"{args.sampler} samplers, backend {backend.value} ({why})")
@@ -219,8 +220,7 @@ def _report(sol, args: argparse.Namespace, env: str, obj: str, seed: int, out: P
     ok = record["validation"]["goal_reached"]
     print(f"plan: {' -> '.join(result.skeleton)} ({len(result.steps)} basis steps), "
           f"{result.rolled_out} samples rolled out, {result.wall_s:.1f} s")
-    files = ", ".join(str(out / f) for f in ("plan.json", "plan.gif", "plan.png")
-                      if f == "plan.json" or not args.no_gif)
+    files = ", ".join([str(out / "plan.json"), *record.get("files", {}).values()])
     render = f" (rendering {record['render_s']:.1f} s)" if "render_s" in record else ""
     print(f"native replay {'reaches' if ok else 'DOES NOT reach'} the goal; wrote "
           f"{files}{render}")

@@ -822,9 +822,9 @@ class Planner:
             setattr(st, f, getattr(st, f) + v)
         if prop.call is None:
             return
-        tr_ = time.perf_counter()
+        tb = time.perf_counter()
         res = self._rollout(scene, prop.call, cfg.backend)
-        st.rollout_s += time.perf_counter() - tr_
+        st.rollout_s += time.perf_counter() - tb
         m = prop.call.batch
         st.rolled_out += m
         tr.rolled += m
