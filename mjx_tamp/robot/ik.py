@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_tamp.batching import bucket_size
+from mjx_tamp.batching import bucket_size, pad_rows
 from mjx_tamp.errors import ConfigError, ParameterError
 from mjx_tamp.geometry.pose import Pose, array_namespace, matrix_to_quat, quat_to_matrix
 from mjx_tamp.robot import panda
@@ -273,8 +273,7 @@ def _solve_padded(key: Array, pos: np.ndarray, quat: np.ndarray, seed: np.ndarra
     """Targets padded to a multiple of ``config.chunk``, solved chunk by chunk."""
     b = pos.shape[0]
     n = -(-b // config.chunk) * config.chunk
-    pad = lambda x: np.concatenate([x, np.repeat(x[:1], n - b, 0)])  # noqa: E731
-    pos, quat, seed = pad(pos), pad(quat), pad(seed)
+    pos, quat, seed = (pad_rows(x, n) for x in (pos, quat, seed))
     keys = jax.random.split(key, n // config.chunk)
     iterations = np.int32(config.iterations)
     shared = dataclasses.replace(config, iterations=1, seed_first=True)  # not read by a chunk
