@@ -41,6 +41,16 @@ class CheckpointError(MjxTampError):
     """A checkpoint that is missing, corrupted, or made for another mechanism or feature spec."""
 
 
+class ObjectError(MjxTampError, ValueError):
+    """An object that cannot be built: a file that is not a mesh, a degenerate or open mesh, a
+    description with unknown keys, or a size, mass or friction outside what the robot handles."""
+
+
+class SweepError(MjxTampError):
+    """A sweep of independent solves that cannot run: a bad worker count or cluster address, or
+    a result file written by another sweep."""
+
+
 class PlanningError(MjxTampError):
     """The planner was asked something it cannot answer (as opposed to a plan that failed)."""
 
