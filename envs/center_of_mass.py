@@ -35,6 +35,7 @@ def block_and_stand(variant: str, block_xy, stand_xy) -> tuple[Slot, tuple[Place
 class CenterOfMassEnv(MechanismEnv):
     name = "center_of_mass"
     variants = ("plate", "calculator", "document")
+    training_variants = ("flat_object",)
     variant_role = "object"
     description = "place an object on a small block so it stays after release"
 

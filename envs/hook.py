@@ -11,6 +11,7 @@ TARGET_X = 1.0  # beyond reach (IK fails), and within reach after a 25 cm pull
 class HookEnv(MechanismEnv):
     name = "hook"
     variants = ("l_stick", "ladle", "hammer", "spoon", "caliper")
+    training_variants = ("hook_tool",)
     variant_role = "tool"
     description = "grasp a tool, pull an out-of-reach target closer with it, grasp the target"
 

@@ -237,6 +237,7 @@ class LeverEnv(MechanismEnv):
     # Not the walnut (20 g, 2.4 cm tall): no grasp of it lying on the table clears the table
     # (the fingers reach 2.5 cm past the grasp point).
     variants = ("box", "spoon", "dipper", *FLAT_WEIGHTS)
+    training_variants = ("lever_weight",)
     variant_role = "weight"
     description = "place a heavy object on the board's raised end so the other end lifts clear"
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from envs.families import FAMILIES
 from mjx_tamp.errors import ConfigError, UnknownNameError
 from mjx_tamp.geometry import Shape, box, convex, frustum_vertices, prism_vertices
 
@@ -174,8 +175,10 @@ def random_flat(rng: np.random.Generator) -> Shape:
     return Shape("random_flat", (part,), mass=mass, friction=friction, rgba=PLASTIC)
 
 
-PROCEDURAL = {"random_flat": random_flat}
-"""Object models drawn anew for every seed (training objects; no two instances alike)."""
+PROCEDURAL = {"random_flat": random_flat, **FAMILIES}
+"""Object models drawn anew for every seed (training objects; no two instances alike): the
+edge's flat outlines and a family per varying role of the other mechanisms
+(:mod:`envs.families`)."""
 
 
 def make_object(name: str, seed: int | None = None) -> Shape:

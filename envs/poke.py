@@ -40,6 +40,7 @@ def tunnel_with_target(xy: tuple[float, float], model: str = "cube") -> tuple[Sl
 class PokeEnv(MechanismEnv):
     name = "poke"
     variants = ("wooden_stick", "spatula", "spoon")
+    training_variants = ("poke_tool",)
     variant_role = "tool"
     description = "poke a target out of a tunnel with a tool, then grasp it"
 

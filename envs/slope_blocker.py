@@ -68,6 +68,7 @@ def slope_at(xy: tuple[float, float]) -> Placed:
 class SlopeBlockerEnv(MechanismEnv):
     name = "slope_blocker"
     variants = ("wooden_stick", "l_stick", "spoon")
+    training_variants = ("blocker",)
     variant_role = "blocker"
     description = "place a blocker on the slope, then place the object against it"
 

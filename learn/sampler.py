@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -42,6 +42,7 @@ import numpy as np
 from learn import features, training
 from learn import scorer as scorer_lib
 from learn.features import FeatureSpec
+from learn.novelty import FAMILIAR, novelty
 from mjx_tamp.errors import ConfigError, ParameterError
 from mjx_tamp.geometry import Pose, SurfaceCloud
 from mjx_tamp.samplers import bodies, checks, contact, grasp, placement
@@ -212,6 +213,10 @@ class LearnedSampler:
     trained_on: tuple[frozenset[str] | None, ...] = ()
     """Per argument of the step it samples for, the objects its training instances bound there
     (None: one object, not varied in training); see :func:`mjx_tamp.planner.untrained_steps`."""
+    trained_shapes: tuple[np.ndarray | None, ...] = ()
+    """Per argument, the :func:`~learn.features.shape_features` (k, SHAPE_DIM) of the objects
+    training bound there (None: not known); where given, :meth:`unfamiliar` judges an object
+    by its geometry instead of its name."""
 
     def __post_init__(self):
         kind = _sampler_kind(self.kind)
@@ -243,6 +248,21 @@ class LearnedSampler:
             else:
                 out[c] = role_body(scene, roles, r)
         return out
+
+    def unfamiliar(self, scene: Scene | None, args: Sequence[str]) -> bool:
+        """Whether a step with ``args`` binds an object unlike those training bound there: a
+        movable whose geometry lies beyond :data:`~learn.novelty.FAMILIAR` of the training
+        objects' (:func:`~learn.novelty.novelty`), or, where the shapes are not known (a
+        support, or no scene), a name training never bound."""
+        for i, arg in enumerate(args):
+            shapes = self.trained_shapes[i] if i < len(self.trained_shapes) else None
+            names = self.trained_on[i] if i < len(self.trained_on) else None
+            if shapes is not None and scene is not None and arg in scene.object_names:
+                if novelty(features.body_features(scene, arg, self.spec), shapes) > FAMILIAR:
+                    return True
+            elif names is not None and arg not in names:
+                return True
+        return False
 
     @property
     def scored(self) -> bool:

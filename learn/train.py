@@ -25,8 +25,9 @@ from pathlib import Path
 import numpy as np
 
 import envs
+from envs.objects import make_object
 from learn import checkpoint, evaluate, mdn, scorer, selfplay
-from learn.features import FeatureSpec, context_dim, param_dim
+from learn.features import FeatureSpec, context_dim, param_dim, shape_features
 from learn.induction import induce, macro_from_json, macro_to_json
 from learn.sampler import LearnedSampler
 from learn.training import TrainConfig, fit
@@ -190,6 +191,12 @@ def _selfplay_meta(sp: selfplay.SelfPlayConfig) -> dict:
             "procedural_seeds": list(sp.procedural_seeds)}
 
 
+def _shapes_meta(mechanism: str, extra: dict, spec: FeatureSpec) -> dict[str, list]:
+    """The checkpoint's record of the shapes its training saw (:func:`trained_shapes`)."""
+    shapes = trained_shapes({"mechanism": mechanism, **extra, "trained_shapes": None}, spec)
+    return {var: np.round(rows, 6).tolist() for var, rows in shapes.items()}
+
+
 def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = LearnConfig(),
                     log=print, data_dir: str | Path | None = None) -> Path:
     """Runs the whole pipeline; returns the checkpoint directory ``workdir``. The self-play
@@ -205,6 +212,7 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
               "training_s": round(time.perf_counter() - t0 - t_ind - t_sp, 2)}
     extra = {"macro": macro_to_json(learned), "metrics": metrics, "timing": timing,
              "demo_roles": demo.roles, "selfplay": _selfplay_meta(config.selfplay)}
+    extra["trained_shapes"] = _shapes_meta(mechanism, extra, spec)
     checkpoint.save(workdir, models, mechanism, spec.to_dict(), extra, scorers)
     if config.refine is not None:
         t1 = time.perf_counter()
@@ -224,6 +232,7 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
         timing["refine_training_s"] = round(time.perf_counter() - t1 - t_ref, 2)
         extra.update(macro=macro_to_json(learned), metrics=metrics,
                      refine={**_selfplay_meta(config.refine), "samplers_from": first})
+        extra["trained_shapes"] = _shapes_meta(mechanism, extra, spec)
         checkpoint.save(workdir, models, mechanism, spec.to_dict(), extra, scorers)
     log(f"wrote {workdir} ({timing})")
     if config.eval_seeds:
@@ -286,7 +295,7 @@ def load_mechanism(directory: str | Path, mechanism: str | None = None,
     except (KeyError, MjxTampError) as exc:
         raise CheckpointError(f"{directory}: no valid macro in meta.json ({exc})") from exc
     samplers = {}
-    trained = trained_objects(meta)
+    trained, shapes = trained_objects(meta), trained_shapes(meta, spec)
     for key, fitted in models.items():
         k, slot = key.split(":")
         name = learned_name(meta["mechanism"], int(k))
@@ -295,7 +304,8 @@ def load_mechanism(directory: str | Path, mechanism: str | None = None,
             sampler = LearnedSampler(slot, fitted, spec, name, candidates,
                                      temperature=temperature,
                                      scorer=scorers.get(key) if use_scorers else None,
-                                     trained_on=tuple(trained.get(a) for a in args))
+                                     trained_on=tuple(trained.get(a) for a in args),
+                                     trained_shapes=tuple(shapes.get(a) for a in args))
         except ConfigError as exc:  # weights of another spec version, or a hand-edited meta
             raise CheckpointError(f"{directory}: model {key!r} does not fit the checkpoint's "
                                   f"feature spec version {spec.version} ({exc})") from exc
@@ -323,6 +333,33 @@ def trained_objects(meta: dict) -> dict[str, frozenset[str]]:
                 objects |= set(r.get("objects") or envs.variants(mechanism))
         out[f"?{roles[role]}"] = frozenset(objects)
     return out
+
+
+def trained_shapes(meta: dict, spec: FeatureSpec = FeatureSpec()) -> dict[str, np.ndarray]:
+    """{macro variable: :func:`~learn.features.shape_features` (k, SHAPE_DIM) of the objects
+    self-play bound it to}, for the variable of the environment's varying role: the meta's
+    ``trained_shapes`` where it has them (what training saw, whatever the objects were),
+    else rebuilt from its object names and seeds (a procedural object: one shape per seed of
+    its round). Empty where the meta does not say."""
+    if meta.get("trained_shapes"):
+        return {var: np.asarray(rows, np.float32).reshape(len(rows), -1)
+                for var, rows in meta["trained_shapes"].items()}
+    mechanism, roles = meta.get("mechanism"), meta.get("demo_roles") or {}
+    role = envs.ENVS[mechanism].variant_role if mechanism in envs.ALL else None
+    if role not in roles or "selfplay" not in meta:
+        return {}
+    procedural = set(envs.training_variants(mechanism))
+    rows = []
+    for r in (meta["selfplay"], meta.get("refine")):
+        if not r:
+            continue
+        for name in r.get("objects") or envs.variants(mechanism):
+            if name in procedural:
+                seeds = r.get("procedural_seeds") or r.get("seeds") or ()
+                rows += [shape_features(make_object(name, int(s)), spec) for s in seeds]
+            else:
+                rows.append(shape_features(make_object(name), spec))
+    return {f"?{roles[role]}": np.unique(np.stack(rows), axis=0)} if rows else {}
 
 
 def default_checkpoint(mechanism: str) -> Path:

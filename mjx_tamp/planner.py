@@ -308,7 +308,8 @@ def sampler_variants(skel: Sequence[GroundOp],
                      macros: Mapping[str, Macro], basis: Mapping[str, Schema],
                      limit: int = MAX_VARIANTS,
                      samplers: Mapping[str, Mapping[SlotKind, Sampler]] | None = None,
-                     init: frozenset[Atom] | None = None) -> list[list[GroundOp]]:
+                     init: frozenset[Atom] | None = None, scene: Scene | None = None
+                     ) -> list[list[GroundOp]]:
     """``skel`` and other operator sequences (``by_steps``, from
     :func:`by_basis_steps`) of the same basis steps whose samplers differ: a hook's pull and a
     poke's push are both grasp, move-with-contact and place, and only their learned samplers
@@ -316,7 +317,8 @@ def sampler_variants(skel: Sequence[GroundOp],
     and a lever. ``skel`` and at most ``limit - 1`` others, the fewest steps left to generic
     samplers first (none with more than ``skel`` leaves to them: generic candidates join every
     learned step anyway), then the fewest learned steps bound to objects their samplers never
-    saw in training (:func:`untrained_steps`, with ``samplers``), then the fewest operators,
+    saw in training (:func:`untrained_steps`, with ``samplers``, judged by the geometry of
+    ``scene``'s objects), then the fewest operators,
     ``skel`` first among equals. Given the symbolic state ``init`` the skeleton starts from,
     only sequences whose every operator applies in turn (a suffix of slope_blocker needs the
     blocker on the slope first)."""
@@ -342,7 +344,7 @@ def sampler_variants(skel: Sequence[GroundOp],
     def rank(seq) -> tuple[int, int, int]:
         generic = sum(all(v == GENERIC for v in names.values())
                       for o in seq for _, names in expand(o, macros, basis))
-        return generic, untrained_steps(seq, macros, basis, samplers or {}), len(seq)
+        return generic, untrained_steps(seq, macros, basis, samplers or {}, scene), len(seq)
 
     most = rank(skel)[0]
     ranked = sorted(((rank(q), q) for q in found), key=lambda e: e[0])
@@ -358,18 +360,19 @@ def sampler_variants(skel: Sequence[GroundOp],
 
 def untrained_steps(seq: Sequence[GroundOp], macros: Mapping[str, Macro],
                     basis: Mapping[str, Schema],
-                    samplers: Mapping[str, Mapping[SlotKind, Sampler]]) -> int:
-    """The steps of ``seq`` whose learned sampler's training never bound an object where the
-    step has it (the sampler's ``trained_on``): a sampler asked about an object it never saw
-    (the L-stick-trained hook pulling with a wooden stick) proposes mostly candidates that
-    fail the cheap checks."""
+                    samplers: Mapping[str, Mapping[SlotKind, Sampler]],
+                    scene: Scene | None = None) -> int:
+    """The steps of ``seq`` whose learned sampler binds an object unlike those its training
+    bound there (the sampler's ``unfamiliar``: by geometry in ``scene``, else by name): a
+    sampler asked about an object far from any it saw (the L-stick-trained hook pulling with a
+    straight stick) proposes mostly candidates that fail the cheap checks. A new object whose
+    geometry training covered counts as known, whatever its name."""
     n = 0
     for op in seq:
         for step, names in expand(op, macros, basis):
             for slot, name in names.items():
-                seen = getattr(samplers.get(name, {}).get(slot), "trained_on", ())
-                if any(objs is not None and a not in objs
-                       for a, objs in zip(step.args, seen, strict=False)):
+                unfamiliar = getattr(samplers.get(name, {}).get(slot), "unfamiliar", None)
+                if unfamiliar is not None and unfamiliar(scene, step.args):
                     n += 1
                     break
     return n
@@ -653,11 +656,12 @@ class Planner:
             if j >= len(order):
                 while len(found) < pool and (skel := next(gen, None)) is not None:
                     found.append(sampler_variants(skel, by_steps, macro_map, self.basis,
-                                                  samplers=self.samplers, init=s0))
+                                                  samplers=self.samplers, init=s0,
+                                                  scene=self.scene))
                     variant_tries.append([[] for _ in found[-1]])
                     last_variant.append(None)
                     untrained.append(untrained_steps(found[-1][0], macro_map, self.basis,
-                                                     self.samplers))
+                                                     self.samplers, self.scene))
                 if not found:
                     break
                 order = sorted(range(len(found)), key=lambda i: (untrained[i], i))
