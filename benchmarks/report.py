@@ -28,19 +28,21 @@ import sys
 from pathlib import Path
 
 try:
-    from benchmarks import plots, rows
+    from benchmarks import novel_objects, plots, rows
 except ModuleNotFoundError:  # run as a file
+    import novel_objects
     import plots
     import rows
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 BENCHES = ("planning", "learned_vs_generic", "composition", "rollout_throughput", "samplers",
-           "placement_decode", "solve_profile")
+           "placement_decode", "solve_profile", "novel_objects")
 TITLES = {"planning": "Planning", "learned_vs_generic": "Learned vs generic samplers",
           "composition": "Composition", "rollout_throughput": "Rollout throughput",
           "samplers": "Samplers, IK and BiRRT", "placement_decode": "Placement decoding",
-          "solve_profile": "Where a solve's time goes"}
+          "solve_profile": "Where a solve's time goes",
+          "novel_objects": "Objects no training saw"}
 BEGIN, END = "<!-- results-at-a-glance:begin -->", "<!-- results-at-a-glance:end -->"
 
 
@@ -447,10 +449,35 @@ def profile_tables(found: list[dict], bench: str) -> tuple[list, dict]:
     return [("Medians per task, sampler and process", t)], {}
 
 
+def novel_tables(found: list[dict], bench: str) -> tuple[list, dict]:
+    """Per task, checkpoint and settings: learned and generic side by side over the instances
+    both ran (:func:`novel_objects.table`)."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in found:
+        groups.setdefault((r["task"], variant_of(r, bench), search(r, 8)), []).append(r)
+    t = Table(bench, ["task", "search", "objects", "instances",
+                      "solved learned", "solved generic", "median samples L / G",
+                      "x fewer samples [90%]", "median wall s L / G", "x faster [90%]"])
+    for key in sorted(groups, key=lambda k: tuple(str(x) for x in k)):
+        latest = {novel_objects.key(r): r for r in groups[key]}  # the latest of each solve
+        for s in novel_objects.table(list(latest.values())):
+            cells = [key[0] + (f" ({key[1]})" if key[1] else ""), key[2], s["objects"],
+                     s["instances"], s["learned_solved"], s["generic_solved"]]
+            for m in ("samples", "wall_s"):
+                r = s[m]
+                cells += [f"{fmt(r['learned_median'])} / {fmt(r['generic_median'])}",
+                          f"{fmt(r['ratio'])} {interval(r['interval_90'])}".strip()]
+            t.add(groups[key][-1], cells, list(latest.values()))
+    t.intro = ("Unsolved learned runs count as unsolved in the medians (a median that is "
+               "unsolved reads -); generic's unsolved runs count at their samples and time "
+               "when cut off, so its medians are lower bounds.\n")
+    return [("Learned against generic on the held-out suite", t)], {}
+
+
 TABLES = {"planning": planning_tables, "learned_vs_generic": lvg_tables,
           "composition": composition_tables, "rollout_throughput": rollout_tables,
           "samplers": sampler_tables, "placement_decode": placement_tables,
-          "solve_profile": profile_tables}
+          "solve_profile": profile_tables, "novel_objects": novel_tables}
 
 
 # ------------------------------------------------------------------------------ at a glance

@@ -4,20 +4,23 @@ An environment is a class with a ``default_config()`` and a ``layout()`` that pl
 and the movable objects of one object variant at their canonical poses. :meth:`MechanismEnv.make`
 randomises each movable object (uniform translation within ``jitter_xy`` and yaw within
 ``jitter_yaw``, from the seed), builds the scene, and lets it settle with the arm holding its home
-pose, so the initial state is at rest.
+pose, so the initial state is at rest. The variant may also be the user's own object (a
+:class:`Shape`, a mesh or a description file; docs/objects.md), which takes the variant's slot.
 """
 
 from __future__ import annotations
 
 import abc
 import dataclasses
+import os
+import re
 from typing import ClassVar
 
 import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from envs.objects import make_object
+from envs.objects import LIBRARY, PROCEDURAL, body_name, make_object, resolve_object
 from mjx_tamp.errors import ConfigError, check_choice
 from mjx_tamp.geometry import Shape
 from mjx_tamp.robot import panda
@@ -49,6 +52,9 @@ class Slot:
     jitter_yaw: float | None = None
     clearance: float = 0.0005
     edge_inset: tuple[float, float] | None = None
+    com_at_xy: bool = False
+    """The object's centre of mass, not its frame's origin, goes at ``xy`` (plus the jitter):
+    for an object balanced on a small stand, whatever frame its model was written in."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -131,6 +137,15 @@ def settle(scene: Scene, qpos: np.ndarray, seconds: float) -> State:
     return State(data.qpos.copy(), np.zeros(scene.model.nv))
 
 
+def _robot_bodies() -> frozenset[str]:
+    arm, _ = panda.panda_xml((0.0, 0.0, 0.0), panda.Gains(), False)
+    return frozenset(re.findall(r'<body name="([^"]+)"', arm))
+
+
+RESERVED_NAMES = frozenset({"table", "gripper", "world", "floor"}) | _robot_bodies()
+"""Body names a user's object never takes: the scene's own and the robot's."""
+
+
 class MechanismEnv(abc.ABC):
     """Base of the six mechanism environments."""
 
@@ -149,18 +164,29 @@ class MechanismEnv(abc.ABC):
     def layout(self, variant: str, config: EnvConfig) -> Layout:
         """Fixtures, canonical object slots, goal and roles for one object variant."""
 
-    def make(self, obj: str | None = None, seed: int = 0, config: EnvConfig | None = None
-             ) -> Problem:
-        variant = check_choice(f"object for environment {self.name!r}",
-                               obj if obj is not None else self.variants[0],
-                               self.variants + self.training_variants)
+    def make(self, obj: str | os.PathLike | Shape | None = None, seed: int = 0,
+             config: EnvConfig | None = None) -> Problem:
+        """An instance with object ``obj`` in the :attr:`variant_role`: a variant's name
+        (default: the first listed), or the user's object, a :class:`Shape` or a mesh or
+        description file (:func:`envs.objects.resolve_object`). The user's object takes the
+        variant's slot under a body name made from its name (:func:`envs.objects.body_name`,
+        with a suffix ``_2``, ``_3``, ... where that is taken: by another body of the scene, by
+        the robot, or by a model of the library), which is the problem's ``variant``."""
+        name, custom = resolve_object(obj if obj is not None else self.variants[0])
+        if custom is None:
+            variant = check_choice(f"object for environment {self.name!r}", name,
+                                   self.variants + self.training_variants)
         seed = check_seed(seed)
         config = config or self.default_config()
-        lay = self.layout(variant, config)
+        if custom is None:
+            self._instance = (None, None, seed)
+            lay = self.layout(variant, config)
+        else:
+            variant, lay = self._custom_layout(custom, seed, config)
         rng = np.random.default_rng(seed)
         placed, nominal, canonical = [], {}, {}
         for s in lay.slots:
-            shape = make_object(s.model, seed)
+            shape = self.object_shape(s.model)
             jx, jy = s.jitter_xy if s.jitter_xy is not None else (config.jitter_xy,) * 2
             jyaw = s.jitter_yaw if s.jitter_yaw is not None else config.jitter_yaw
             dx, dy = rng.uniform(-jx, jx), rng.uniform(-jy, jy)
@@ -168,6 +194,8 @@ class MechanismEnv(abc.ABC):
             quat = _quat(s.tilt[0], s.tilt[1], s.yaw + dyaw)
             z = s.z if s.z is not None else _rest_z(shape, quat, s.support_z, s.clearance)
             pos = np.array([s.xy[0] + dx, s.xy[1] + dy, z])
+            if s.com_at_xy:
+                pos[:2] -= _rotation(quat).apply(shape.mass_properties[1])[:2]
             if s.edge_inset is not None:
                 com = _rotation(quat).apply(shape.mass_properties[1])
                 pos[1] = config.table.y[1] - rng.uniform(*s.edge_inset) - com[1]
@@ -180,3 +208,34 @@ class MechanismEnv(abc.ABC):
         state = settle(scene, scene.initial_qpos(), config.settle_s)
         return Problem(self.name, variant, seed, scene, state, lay.goal, lay.roles, nominal,
                        canonical, config)
+
+    def object_shape(self, model: str) -> Shape:
+        """The shape of object model ``model`` in the instance being made: the user's object
+        for its body name, else the library's model (a procedural one drawn from the
+        instance's seed; outside :meth:`make`, from seed 0). For a layout that decides by an
+        object's geometry (the lever: where a flat weight starts)."""
+        custom_name, custom, seed = getattr(self, "_instance", (None, None, 0))
+        if custom is not None and model == custom_name:
+            return custom
+        return make_object(model, seed)
+
+    def _custom_layout(self, shape: Shape, seed: int, config: EnvConfig) -> tuple[str, Layout]:
+        """The body name of the user's object ``shape`` and the layout with it as the
+        variant: :func:`body_name` of its name, suffixed until no other body of the layout,
+        the robot or the library has it."""
+        base = body_name(shape.name)
+        taken = RESERVED_NAMES | set(LIBRARY) | set(PROCEDURAL)
+        for k in range(1, 1000):
+            name = base if k == 1 else f"{base}_{k}"
+            if name in taken:
+                continue
+            self._instance = (name, shape, seed)
+            lay = self.layout(name, config)
+            others = ({s.name for s in lay.slots if s.model != name}
+                      | {f.name for f in lay.fixtures})
+            if name not in others:
+                if not any(s.model == name for s in lay.slots):
+                    raise ConfigError(f"environment {self.name!r} places no object of its "
+                                      f"variant, so it takes no object of the user's")
+                return name, lay
+        raise ConfigError(f"no free body name for object {shape.name!r}")

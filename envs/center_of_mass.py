@@ -27,7 +27,8 @@ def block_and_stand(variant: str, block_xy, stand_xy) -> tuple[Slot, tuple[Place
     """The small block, the stand, and the slot of the object on the stand."""
     top = 2 * STAND_HALF[2]
     # On the stand the object may only shift as far as keeps its centre of mass over it.
-    obj = Slot(variant, variant, xy=stand_xy, support_z=top, jitter_xy=(0.01, 0.01))
+    obj = Slot(variant, variant, xy=stand_xy, support_z=top, jitter_xy=(0.01, 0.01),
+               com_at_xy=True)
     return obj, (Placed("block", pillar("block", BLOCK_HALF), (*block_xy, BLOCK_HALF[2])),
                  Placed("stand", pillar("stand", STAND_HALF), (*stand_xy, STAND_HALF[2])))
 

@@ -33,11 +33,13 @@ jitter. (The walnut is not one of the weights: the hand cannot take it from the 
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import ConvexHull
 
 from envs.base import EnvConfig, Layout, MechanismEnv, Slot
 from envs.edge import EDGE_Y, edge_config
 from envs.objects import BOARD_HALF
 from mjx_tamp.geometry import Shape, box, capsule
+from mjx_tamp.robot import panda
 from mjx_tamp.sim import Placed
 from mjx_tamp.symbolic import holding
 
@@ -227,6 +229,35 @@ def lever_rig(y: float, guided: bool = False) -> tuple[Slot, tuple[Placed, ...]]
 
 
 FLAT_WEIGHTS = ("calculator", "caliper")
+"""The named weights :func:`is_flat` finds flat."""
+FINGERTIP_PAST_TCP = panda.FINGER_BASE + 2 * panda.FINGER_HALF[2] - panda.TCP_OFFSET
+FLAT_HEIGHT = 2 * FINGERTIP_PAST_TCP + 0.002
+"""A weight lower than this (1.2 cm) is flat: a grasp from above, centred at its mid-height,
+would put the fingertips (5 mm past the grasp point) within 1 mm of the table."""
+
+
+def is_flat(shape: Shape) -> bool:
+    """Whether a weight lying in its resting frame (z up) is too thin or too wide for any grasp
+    from the table: lower than :data:`FLAT_HEIGHT`, or no piece of it narrow enough in some
+    horizontal direction for the open gripper (``panda.MAX_OPENING``, 8 cm). The calculator
+    (1.6 cm thin but 8.5 cm wide) and the caliper (6 mm thin) are; the box, spoon and dipper
+    are not. A flat weight starts overhanging the table's edge, as a push leaves it."""
+    lo, hi = shape.bounds
+    if hi[2] - lo[2] < FLAT_HEIGHT:
+        return True
+    return all(_min_width(m.vertices[:, :2]) > panda.MAX_OPENING for m in shape.meshes)
+
+
+def _min_width(xy: np.ndarray) -> float:
+    """The smallest width of the points ``xy`` (n, 2) over all directions in the plane: that
+    across one of its hull's edges (rotating calipers)."""
+    ring = xy[ConvexHull(xy).vertices]
+    edges = np.roll(ring, -1, axis=0) - ring
+    normals = np.stack([-edges[:, 1], edges[:, 0]], 1) / np.linalg.norm(edges, axis=1)[:, None]
+    proj = ring @ normals.T
+    return float((proj.max(0) - proj.min(0)).min())
+
+
 FLAT_INSET = (0.01, 0.02)
 """A flat weight's centre of mass lies this far inside the table's edge, at any yaw (a push over
 the edge in ``edge_lever`` leaves the weight turned by an unpredictable, often large, angle)."""
@@ -247,7 +278,7 @@ class LeverEnv(MechanismEnv):
 
     def layout(self, variant: str, config: EnvConfig) -> Layout:
         board, fixtures = lever_rig(0.0)
-        if variant in FLAT_WEIGHTS:
+        if is_flat(self.object_shape(variant)):
             weight = Slot(variant, variant, xy=(0.45, EDGE_Y), jitter_xy=(0.06, 0.0),
                           jitter_yaw=float(np.pi), edge_inset=FLAT_INSET)
         else:

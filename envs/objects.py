@@ -7,11 +7,24 @@ bowls, walnuts) are convex prisms or hulls of at most 32 vertices.
 
 from __future__ import annotations
 
+import os
+import re
+from pathlib import Path
+
 import numpy as np
 
 from envs.families import FAMILIES
 from mjx_tamp.errors import ConfigError, UnknownNameError
-from mjx_tamp.geometry import Shape, box, convex, frustum_vertices, prism_vertices
+from mjx_tamp.geometry import (
+    DESCRIPTION_SUFFIXES,
+    MESH_SUFFIXES,
+    Shape,
+    box,
+    convex,
+    frustum_vertices,
+    load_object,
+    prism_vertices,
+)
 
 WOOD = (0.72, 0.53, 0.32, 1.0)
 STEEL = (0.7, 0.72, 0.75, 1.0)
@@ -206,3 +219,39 @@ def slider() -> Shape:
 
 
 LIBRARY["slider"] = slider
+
+
+OBJECT_FILE_SUFFIXES = MESH_SUFFIXES + DESCRIPTION_SUFFIXES
+"""Suffixes of the files :func:`resolve_object` loads (meshes and object descriptions)."""
+
+
+def is_object_file(text: str) -> bool:
+    """Whether ``text``, not a model's name, means an object file: it names an existing file or
+    ends in a mesh or description suffix."""
+    path = Path(text).expanduser()
+    return path.suffix.lower() in OBJECT_FILE_SUFFIXES or path.is_file()
+
+
+def resolve_object(obj: str | os.PathLike | Shape) -> tuple[str, Shape | None]:
+    """What an environment's ``obj`` means: ``(name, None)`` for a model of the library (or any
+    other string that names no file: the environment then says which names it allows), or
+    ``(shape name, Shape)`` for a :class:`Shape` or for a mesh or description file (a path, or
+    a string that :func:`is_object_file`), loaded with :func:`mjx_tamp.geometry.load_object`
+    (docs/objects.md). A model's name wins over a file of that name."""
+    if isinstance(obj, Shape):
+        return obj.name, obj
+    if isinstance(obj, os.PathLike) or (isinstance(obj, str) and obj not in LIBRARY
+                                        and obj not in PROCEDURAL and is_object_file(obj)):
+        shape = load_object(Path(obj).expanduser())
+        return shape.name, shape
+    if isinstance(obj, str):
+        return obj, None
+    raise ConfigError(f"an object is a model's name, a Shape, or a mesh or description file's "
+                      f"path; got {type(obj).__name__} {obj!r}")
+
+
+def body_name(name: str) -> str:
+    """``name`` as a body name the scene and the atoms accept: lower case letters, digits and
+    underscores, not starting with a digit (``"T-Hook v2"`` -> ``"t_hook_v2"``)."""
+    text = re.sub(r"[^0-9a-z_]+", "_", name.lower()).strip("_") or "object"
+    return f"obj_{text}" if text[0].isdigit() else text

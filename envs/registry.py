@@ -3,6 +3,8 @@ mechanism environments, ``COMPOSITES`` the tasks that need two of them, ``TASKS`
 
 from __future__ import annotations
 
+import os
+
 from envs.base import EnvConfig, MechanismEnv, Problem
 from envs.center_of_mass import CenterOfMassEnv
 from envs.composites import COMPOSITES as _COMPOSITES
@@ -12,6 +14,7 @@ from envs.lever import LeverEnv
 from envs.poke import PokeEnv
 from envs.slope_blocker import SlopeBlockerEnv
 from mjx_tamp.errors import check_choice
+from mjx_tamp.geometry import Shape
 
 ENVS: dict[str, type[MechanismEnv]] = {
     cls.name: cls
@@ -42,8 +45,10 @@ def training_variants(name: str) -> tuple[str, ...]:
     return get(name).training_variants
 
 
-def make(name: str, obj: str | None = None, seed: int = 0, config: EnvConfig | None = None
-         ) -> Problem:
-    """A randomised instance of environment ``name`` with object variant ``obj`` (default: the
-    first listed), reproducible from ``seed``."""
+def make(name: str, obj: str | os.PathLike | Shape | None = None, seed: int = 0,
+         config: EnvConfig | None = None) -> Problem:
+    """A randomised instance of environment ``name`` with object ``obj`` in its varying role,
+    reproducible from ``seed``: a variant's name (default: the first listed), or the user's
+    own object, a :class:`~mjx_tamp.geometry.Shape` or the path of a mesh or description file
+    (docs/objects.md; :meth:`MechanismEnv.make`)."""
     return get(name).make(obj, seed, config)

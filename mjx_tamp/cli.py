@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import shlex
 import sys
 import time
 from collections import Counter
@@ -213,7 +214,7 @@ def _report(sol, args: argparse.Namespace, env: str, obj: str, seed: int, out: P
             print(f"  the step that stopped most tries: {op} ({count} of "
                   f"{len(result.skeletons_tried)}); to see why its candidates fail:")
             learned = " --sampler learned" if args.sampler == "learned" else ""
-            obj_arg = f" --obj {obj}" if args.obj else ""
+            obj_arg = f" --obj {shlex.quote(str(args.obj))}" if args.obj else ""
             print(f"  mjx-tamp probe {env}{obj_arg} --seed {seed}{learned} "
                   f"--skeleton \"{' -> '.join(skel)}\"")
         return
@@ -299,6 +300,12 @@ def add_batch_options(p: argparse.ArgumentParser, by_sampler: bool = False) -> N
                                         if by_sampler else " (default 0)"))
 
 
+OBJ_HELP = ("the object in the environment's varying role: a variant's name (default: the "
+            "first listed; mjx-tamp envs lists them) or a path to your own object, a mesh file "
+            "(.obj, .stl, .ply, .off, .glb, .gltf) or a description (.toml, .json); see "
+            "docs/objects.md")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mjx-tamp", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -307,7 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(func=_cmd_envs)
     r = sub.add_parser("render", help="render an environment's initial state to a PNG")
     r.add_argument("env")
-    r.add_argument("--obj", default=None, help="object variant (default: the first listed)")
+    r.add_argument("--obj", default=None, help=OBJ_HELP)
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--out", type=Path, default=None)
     r.add_argument("--width", type=int, default=640)
@@ -315,7 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=_cmd_render)
     s = sub.add_parser("solve", help="plan for environment instances, replay, write a GIF")
     s.add_argument("env", nargs="+", help="one or more environments or composite tasks")
-    s.add_argument("--obj", default=None)
+    s.add_argument("--obj", default=None, help=OBJ_HELP)
     seed = s.add_mutually_exclusive_group()
     seed.add_argument("--seed", type=int, default=0)
     seed.add_argument("--seeds", default=None, metavar="SPEC",
@@ -358,7 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--sampler", choices=("generic", "learned"), default="generic",
                     help="the mechanisms' samplers, with --skeleton (learned: the shipped "
                          "checkpoints)")
-    pr.add_argument("--obj", default=None)
+    pr.add_argument("--obj", default=None, help=OBJ_HELP)
     pr.add_argument("--seed", type=int, default=0)
     pr.add_argument("--particles", type=int, default=32)
     pr.add_argument("--draw", type=int, default=64, help="candidates drawn per particle")

@@ -31,7 +31,8 @@ def test_render_writes_a_png_of_the_scene(tmp_path):
 
 @pytest.mark.parametrize("argv, message", [
     (["render", "nope"], "allowed: center_of_mass, edge, edge_lever, hook, hook_center_of_mass"),
-    (["render", "hook", "--obj", "teapot"], "allowed: caliper, hammer, l_stick, ladle, spoon"),
+    (["render", "hook", "--obj", "teapot"],
+     "allowed: caliper, hammer, hook_tool, l_stick, ladle, spoon"),
     (["render", "hook", "--seed", "-1"], "non-negative integer"),
     (["solve", "hook", "--particles", "8", "--first-batch", "16"],
      "first_batch must be unset or an integer in [1, particles=8]"),

@@ -1,4 +1,4 @@
-"""Poses, shapes and surface sampling."""
+"""Poses, shapes and surface sampling; objects from mesh and description files."""
 
 from mjx_tamp.geometry.pose import (
     Pose,
@@ -24,7 +24,38 @@ from mjx_tamp.geometry.shapes import (
     sphere,
 )
 
+# isort: split
+
+from mjx_tamp.geometry.description import (
+    DESCRIPTION_SUFFIXES,
+    load_description,
+    load_object,
+)
+from mjx_tamp.geometry.mesh_import import (
+    DEFAULT_DENSITY,
+    DEFAULT_FRICTION,
+    LIMITS,
+    MAX_HULLS,
+    MESH_SUFFIXES,
+    Limits,
+    load_mesh,
+    simplify_hull,
+    upright_transform,
+)
+
 __all__ = [
+    "DEFAULT_DENSITY",
+    "DEFAULT_FRICTION",
+    "DESCRIPTION_SUFFIXES",
+    "LIMITS",
+    "Limits",
+    "MAX_HULLS",
+    "MESH_SUFFIXES",
+    "load_description",
+    "load_mesh",
+    "load_object",
+    "simplify_hull",
+    "upright_transform",
     "box",
     "capsule",
     "convex",

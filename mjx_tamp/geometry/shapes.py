@@ -166,6 +166,10 @@ class Shape:
     (MuJoCo's solref, over the other geom's): a thin object needs contacts stiffer than MuJoCo's
     default 0.02 s, under which the gripper's squeeze pushes each finger pad about a millimetre
     into what it holds, and the pads pass through a 3 mm sheet.
+
+    ``inertial``, when set, is the (centre of mass (3,), inertia about it (3, 3), kg m^2) to use
+    instead of spreading ``mass`` over the pieces: a mesh's own, exact where its convex pieces
+    are not (they overlap, fill some of a hollow, and lose some volume to the vertex limit).
     """
 
     name: str
@@ -174,6 +178,7 @@ class Shape:
     friction: float = 0.6
     rgba: tuple[float, float, float, float] = (0.6, 0.6, 0.6, 1.0)
     contact_timeconst: float | None = None
+    inertial: tuple[np.ndarray, np.ndarray] | None = None
 
     def __post_init__(self):
         if not self.parts:
@@ -186,6 +191,14 @@ class Shape:
         if self.contact_timeconst is not None and not self.contact_timeconst > 0:
             raise ConfigError(f"shape {self.name!r}: contact_timeconst must be positive "
                               f"(seconds) or None, got {self.contact_timeconst}")
+        if self.inertial is not None:
+            com, inertia = (np.asarray(a, dtype=np.float64) for a in self.inertial)
+            if com.shape != (3,) or inertia.shape != (3, 3) or not (
+                    np.isfinite(com).all() and np.allclose(inertia, inertia.T)
+                    and np.linalg.eigvalsh(inertia).min() > 0):
+                raise ConfigError(f"shape {self.name!r}: inertial must be a centre of mass (3,) "
+                                  f"and a symmetric positive-definite inertia (3, 3)")
+            object.__setattr__(self, "inertial", (com, (inertia + inertia.T) / 2))
 
     @cached_property
     def meshes(self) -> tuple[trimesh.Trimesh, ...]:
@@ -199,6 +212,8 @@ class Shape:
     @cached_property
     def mass_properties(self) -> tuple[float, np.ndarray, np.ndarray]:
         """(mass, centre of mass (3,), inertia about the centre of mass (3, 3))."""
+        if self.inertial is not None:
+            return float(self.mass), self.inertial[0].copy(), self.inertial[1].copy()
         vols = np.array([m.volume for m in self.meshes])
         masses = self.mass * vols / vols.sum()
         coms = np.array([m.center_mass for m in self.meshes])

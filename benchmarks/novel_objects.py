@@ -1,0 +1,209 @@
+"""Objects no training saw: learned against generic samplers on a held-out suite of objects.
+
+The suite is files under ``benchmarks/objects/<mechanism>/`` (mesh files and object
+descriptions, loaded as a user's own objects are, see docs/objects.md), of shapes outside the
+parameters of the mechanism's training family (:mod:`envs.families`). Each is put in the
+mechanism environment's varying role (the hook's tool, the edge's target, ...) and solved on
+held-out seeds with the learned samplers of a checkpoint and with the generic samplers, at the
+same settings, side by side. A composite task takes the suite of the mechanism whose role its
+object plays (``hook_center_of_mass``: the hook's tools).
+
+One row per solve is appended to ``benchmarks/results/novel_objects.jsonl`` as it finishes
+(an interrupted run resumes: solves already in the log with the same settings are skipped),
+and a table is printed: solved counts, median samples, median wall seconds to a validated plan,
+and generic over learned for both with a paired bootstrap interval.
+
+    python benchmarks/novel_objects.py --tasks center_of_mass --seeds 10
+    python benchmarks/novel_objects.py --tasks hook hook_center_of_mass --seeds 3 --workers 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import shlex
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import envs
+from learn.evaluate import planner_config, ratio_interval
+from learn.library import mechanism_macros
+from mjx_tamp.cli import add_batch_options
+from mjx_tamp.errors import ConfigError
+from mjx_tamp.solver import solve
+
+try:
+    from benchmarks import rows
+except ModuleNotFoundError:  # run as a file: python benchmarks/novel_objects.py
+    import rows
+
+LOG = rows.RESULTS / "novel_objects.jsonl"
+SUITE = Path(__file__).parent / "objects"
+HELD_OUT_SEEDS = 2000  # self-play uses 100 and up, learned_vs_generic 1000 and up
+OBJECT_SUFFIXES = (".toml", ".json", ".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
+COMPOSITE_SUITE = {"hook_center_of_mass": "hook", "poke_slope_blocker": "poke",
+                   "edge_lever": "edge"}
+"""The mechanism whose held-out objects a composite task's varying role takes."""
+SAMPLERS = ("learned", "generic")
+
+
+def suite(task: str, root: Path = SUITE) -> list[Path]:
+    """The held-out object files of ``task`` (sorted; a mesh a description names is not an
+    object of its own unless it sits in the suite's folder)."""
+    folder = root / COMPOSITE_SUITE.get(task, task)
+    files = sorted(f for f in folder.glob("*") if f.suffix.lower() in OBJECT_SUFFIXES)
+    described = {(folder / m).resolve() for f in files if f.suffix == ".toml"
+                 for m in _meshes_named(f)}
+    return [f for f in files if f.resolve() not in described]
+
+
+def _meshes_named(description: Path) -> list[str]:
+    """The mesh file a description builds on, if any."""
+    import tomllib
+
+    mesh = tomllib.loads(description.read_text()).get("mesh")
+    return [str(mesh)] if isinstance(mesh, str) else []
+
+
+@functools.cache
+def _planning_tools(task: str, sampler: str, checkpoint: str | None, candidates: int):
+    ck = {task: checkpoint} if checkpoint and task in envs.ALL else None
+    return mechanism_macros(task, learned=sampler == "learned", candidates=candidates,
+                            checkpoints=ck)
+
+
+def solve_one(task: str, obj: str, seed: int, sampler: str, settings: dict) -> dict:
+    """One solve of ``task`` with the object file ``obj`` in its varying role: the row the log
+    keeps (solved means a plan whose native replay reaches the goal)."""
+    cfg = planner_config(settings["budget"], settings["particles"], settings["time_limit"],
+                         settings["first_batch"], settings["survivors"], settings["backtracks"])
+    cfg = dataclasses.replace(cfg, seed=seed)
+    if task in envs.COMPOSITES:  # the composition is searched for, as a user's solve does
+        cfg = dataclasses.replace(cfg, max_skeletons=8, grow_skeletons=True)
+    macros, samplers = _planning_tools(task, sampler, settings.get("checkpoint"),
+                                       cfg.candidates)
+    problem = envs.make(task, obj, seed)
+    sol = solve(problem, macros, samplers, cfg)
+    r = sol.result
+    return {"task": task, "mechanism": task if task in envs.ALL else None,
+            "object": Path(obj).stem, "object_file": obj, "seed": seed, "sampler": sampler,
+            "solved": sol.solved, "samples": r.rolled_out, "wall_s": round(r.wall_s, 2),
+            "skeleton": r.skeleton if r.success else None,
+            "blocking_step": None if r.success else r.blocking_step(),
+            **settings}
+
+
+def key(row: dict) -> tuple:
+    return (row["task"], row["object_file"], row["seed"], row["sampler"])
+
+
+def _ratio(generic: list[dict], learned: list[dict], field: str) -> dict:
+    """Generic's median over learned's (unsolved: the run's value, a lower bound for generic
+    and an upper bound for learned as far as the time limit allows) and a paired interval."""
+    g = [{"samples": r[field], "success": True} for r in generic]
+    lr = [{"samples": r[field], "success": r["solved"]} for r in learned]
+    med_g = float(np.median([r[field] for r in generic]))
+    solved = [r[field] for r in learned if r["solved"]]
+    med_l = float(np.median([r[field] if r["solved"] else np.inf for r in learned]))
+    return {"generic_median": med_g, "learned_median": med_l if solved else None,
+            "ratio": None if not np.isfinite(med_l) or med_l == 0 else round(med_g / med_l, 2),
+            "interval_90": ratio_interval(g, lr)}
+
+
+def table(found: list[dict]) -> list[dict]:
+    """Per task, both samplers side by side over the instances both ran."""
+    out = []
+    for task in dict.fromkeys(r["task"] for r in found):
+        by = {s: {(r["object_file"], r["seed"]): r for r in found
+                  if r["task"] == task and r["sampler"] == s} for s in SAMPLERS}
+        both = sorted(set(by["learned"]) & set(by["generic"]))
+        if not both:
+            continue
+        lrn, gen = [by["learned"][k] for k in both], [by["generic"][k] for k in both]
+        out.append({"task": task, "instances": len(both),
+                    "objects": len({k[0] for k in both}),
+                    "learned_solved": sum(r["solved"] for r in lrn),
+                    "generic_solved": sum(r["solved"] for r in gen),
+                    "samples": _ratio(gen, lrn, "samples"),
+                    "wall_s": _ratio(gen, lrn, "wall_s")})
+    return out
+
+
+def print_table(summary: list[dict]) -> None:
+    head = (f"{'task':22s} {'inst':>4s} {'solved L/G':>10s} {'samples L/G':>13s} "
+            f"{'x fewer [90%]':>18s} {'wall s L/G':>13s} {'x faster [90%]':>18s}")
+    print(head)
+
+    def fmt(r: dict) -> tuple[str, str]:
+        lm = "-" if r["learned_median"] is None else f"{r['learned_median']:.0f}"
+        iv = r["interval_90"]
+        ratio = "-" if r["ratio"] is None else f"{r['ratio']:.1f}"
+        return (f"{lm}/{r['generic_median']:.0f}",
+                ratio + ("" if iv is None else f" [{iv[0]:.1f}, {iv[1]:.1f}]"))
+
+    for s in summary:
+        (ns, rs), (nw, rw) = fmt(s["samples"]), fmt(s["wall_s"])
+        print(f"{s['task']:22s} {s['instances']:4d} "
+              f"{s['learned_solved']:>4d}/{s['generic_solved']:<5d} {ns:>13s} {rs:>18s} "
+              f"{nw:>13s} {rw:>18s}")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--tasks", nargs="*", default=[*envs.ALL, *COMPOSITE_SUITE])
+    p.add_argument("--seeds", type=int, default=10, help="held-out seeds per object")
+    p.add_argument("--objects", nargs="*", default=None,
+                   help="only these object files (stems), default: the task's whole suite")
+    p.add_argument("--budget", type=int, default=2000)
+    p.add_argument("--particles", type=int, default=8)
+    add_batch_options(p)
+    p.add_argument("--time-limit", type=float, default=120.0, help="seconds per solve")
+    p.add_argument("--checkpoint", default=None,
+                   help="the learned samplers of this checkpoint (one mechanism task)")
+    p.add_argument("--samplers", nargs="*", default=list(SAMPLERS), choices=SAMPLERS)
+    p.add_argument("--variant", default=None, metavar="NAME",
+                   help="label the rows as an experiment (another checkpoint, other settings)")
+    p.add_argument("--out", type=Path, default=LOG)
+    p.add_argument("--report", action="store_true", help="run nothing: print the table")
+    args = p.parse_args(argv)
+    for t in args.tasks:
+        if t not in envs.ALL and t not in COMPOSITE_SUITE:
+            p.error(f"unknown task {t!r}; allowed: {', '.join([*envs.ALL, *COMPOSITE_SUITE])}")
+    if args.checkpoint and len(args.tasks) != 1:
+        p.error("--checkpoint is one mechanism's: name that mechanism alone in --tasks")
+    settings = {"budget": args.budget, "particles": args.particles,
+                "first_batch": args.first_batch, "survivors": args.survivors,
+                "backtracks": args.backtracks, "time_limit": args.time_limit,
+                "checkpoint": args.checkpoint, "variant": args.variant}
+    done = {key(r): r for r in rows.read(args.out)
+            if all(r.get(k) == v for k, v in settings.items())}
+    if not args.report:
+        seeds = range(HELD_OUT_SEEDS, HELD_OUT_SEEDS + args.seeds)
+        todo = []
+        for task in args.tasks:
+            files = [f for f in suite(task) if args.objects is None or f.stem in args.objects]
+            if not files:
+                raise ConfigError(f"no held-out objects for {task!r} under "
+                                  f"{SUITE / COMPOSITE_SUITE.get(task, task)}")
+            rel = [str(f.relative_to(Path.cwd())) if f.is_relative_to(Path.cwd()) else str(f)
+                   for f in files]
+            todo += [(task, f, s, smp) for f in rel for s in seeds for smp in args.samplers]
+        command = shlex.join(["python", "benchmarks/novel_objects.py",
+                              *(sys.argv[1:] if argv is None else argv)])
+        todo = [t for t in todo if t not in done]
+        print(f"{len(todo)} solves to run ({len(done)} already in {args.out})", flush=True)
+        for task, f, s, smp in todo:
+            row = rows.append(args.out, {**solve_one(task, f, s, smp, settings),
+                                         "command": command})
+            done[key(row)] = row
+            print(f"  {task} {Path(f).stem} seed {s} {smp}: solved={row['solved']}, "
+                  f"{row['samples']} samples, {row['wall_s']:.0f} s", flush=True)
+    print_table(table([r for r in done.values() if r["task"] in args.tasks]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
