@@ -450,24 +450,33 @@ def profile_tables(found: list[dict], bench: str) -> tuple[list, dict]:
 
 
 def novel_tables(found: list[dict], bench: str) -> tuple[list, dict]:
-    """Per task, checkpoint and settings: learned and generic side by side over the instances
-    both ran (:func:`novel_objects.table`)."""
-    groups: dict[tuple, list[dict]] = {}
-    for r in found:
-        groups.setdefault((r["task"], variant_of(r, bench), search(r, 8)), []).append(r)
+    """Per task, checkpoint and settings, the learned runs against the generic runs of the same
+    instances and search settings (:func:`novel_objects.table`): a variant that changed only
+    the checkpoint is compared with the main line's generic runs."""
+    def setting(r: dict) -> str:
+        return search({**r, "checkpoint": None}, 8)
+
+    generic: dict[tuple, dict] = {}
+    learned: dict[tuple, dict] = {}
+    for r in found:  # the latest row of each solve
+        if r["sampler"] == "generic":
+            generic.setdefault((r["task"], setting(r)), {})[novel_objects.key(r)] = r
+        else:
+            group = (r["task"], variant_of(r, bench), search(r, 8), setting(r))
+            learned.setdefault(group, {})[novel_objects.key(r)] = r
     t = Table(bench, ["task", "search", "objects", "instances",
                       "solved learned", "solved generic", "median samples L / G",
                       "x fewer samples [90%]", "median wall s L / G", "x faster [90%]"])
-    for key in sorted(groups, key=lambda k: tuple(str(x) for x in k)):
-        latest = {novel_objects.key(r): r for r in groups[key]}  # the latest of each solve
-        for s in novel_objects.table(list(latest.values())):
+    for key in sorted(learned, key=lambda k: tuple(str(x) for x in k)):
+        runs = [*learned[key].values(), *generic.get((key[0], key[3]), {}).values()]
+        for s in novel_objects.table(runs):
             cells = [key[0] + (f" ({key[1]})" if key[1] else ""), key[2], s["objects"],
                      s["instances"], s["learned_solved"], s["generic_solved"]]
             for m in ("samples", "wall_s"):
                 r = s[m]
                 cells += [f"{fmt(r['learned_median'])} / {fmt(r['generic_median'])}",
                           f"{fmt(r['ratio'])} {interval(r['interval_90'])}".strip()]
-            t.add(groups[key][-1], cells, list(latest.values()))
+            t.add(list(learned[key].values())[-1], cells, runs)
     t.intro = ("Unsolved learned runs count as unsolved in the medians (a median that is "
                "unsolved reads -); generic's unsolved runs count at their samples and time "
                "when cut off, so its medians are lower bounds.\n")
