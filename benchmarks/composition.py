@@ -21,6 +21,13 @@ what it needed, and an unsolved learned seed as never finishing. The ratio is so
 on how many times fewer samples the learned samplers need. Its 90% interval comes from drawing
 the seeds again with replacement, each with both of its runs (``learn.evaluate.ratio_interval``):
 one solve is chaotic, and the same seeds on another machine moved single seeds 7-13x either way.
+
+Every seed is an independent solve (:func:`solve_seed`) run by a :class:`learn.sweep.Runner`
+(docs/sweeps.md): here, one after another, by default; with ``--workers N`` or ``--ray ADDRESS``
+on Ray workers, each row appended once its seeds are in and the rows before it are written (the
+serial run's order), the solves kept meanwhile under the log's ``.sweeps/`` folder so that the
+same command resumes after an interruption. A worker sends back the replay of a solved plan
+for the GIF; a resumed solve has none, so the GIF is then the next solved seed's.
 """
 
 from __future__ import annotations
@@ -35,9 +42,10 @@ import time
 from pathlib import Path
 
 import envs
-from learn import evaluate
+from learn import evaluate, sweep
 from learn.library import mechanism_macros
 from mjx_tamp.cli import add_batch_options
+from mjx_tamp.errors import SweepError
 from mjx_tamp.planner import Planner, PlannerConfig
 from mjx_tamp.playback import render_replay, replay_plan
 from mjx_tamp.sim.cache import enable_compilation_cache
@@ -71,6 +79,29 @@ def run(problem, mode: str, cfg: PlannerConfig, checkpoints: dict[str, str] | No
         row["replay_reaches_goal"] = replay.reaches(problem.goal)
         row["success"] = row["replay_reaches_goal"]
     return row, replay
+
+
+def planner_config(s: dict) -> PlannerConfig:
+    """The planner settings of a run from its ``search`` settings (particles, budget, time
+    limit, first batch, survivors, backtracks)."""
+    return PlannerConfig(particles=s["particles"], candidates=8, rounds=6, budget=s["budget"],
+                         backend="mujoco", time_limit_s=s["time_limit_s"],
+                         first_batch=s["first_batch"], survivors=s["survivors"],
+                         backtracks=s["backtracks"])
+
+
+def solve_seed(settings: dict) -> dict:
+    """A sweep task: one seed of a task in a mode (``run``: its row), with the replay of its
+    plan (``_replay``, for the GIF; never written to a result file) where it was solved and
+    ``gif`` asks for it."""
+    cfg = dataclasses.replace(planner_config(settings["search"]), seed=settings["seed"])
+    problem = envs.make(settings["task"], None, settings["seed"])
+    row, replay = run(problem, settings["mode"], cfg, settings["checkpoints"],
+                      settings["scorers"])
+    out = {"run": row}
+    if settings["gif"] and replay is not None:
+        out["_replay"] = replay
+    return out
 
 
 def fmt(v) -> str:
@@ -161,6 +192,7 @@ def main(argv=None) -> int:
                         "generic) and print their table")
     p.add_argument("--out", type=Path, default=LOG,
                    help="the log the rows are appended to (plans render beside it)")
+    sweep.add_sweep_arguments(p)
     args = p.parse_args(argv)
     if args.seeds < 1 or args.first_seed < 0:
         p.error(f"--seeds must be positive and --first-seed not negative, got {args.seeds} "
@@ -184,11 +216,15 @@ def main(argv=None) -> int:
         found = [{**r, "vs_generic": vs_generic(r, log)} for r in latest.values()]
         print_table(found)
         return 0
+    try:
+        runner = sweep.runner_from_args(args)
+    except SweepError as exc:
+        p.error(str(exc))
     enable_compilation_cache()
-    cfg = PlannerConfig(particles=args.particles, candidates=8, rounds=6, budget=args.budget,
-                        backend="mujoco", time_limit_s=args.time_limit,
-                        first_batch=args.first_batch, survivors=args.survivors,
-                        backtracks=args.backtracks)
+    search_args = {"particles": args.particles, "budget": args.budget,
+                   "time_limit_s": args.time_limit, "first_batch": args.first_batch,
+                   "survivors": args.survivors, "backtracks": args.backtracks}
+    cfg = planner_config(search_args)
     argv = sys.argv[1:] if argv is None else list(argv)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     settings = {"budget": args.budget, "time_limit_s": args.time_limit,
@@ -198,42 +234,72 @@ def main(argv=None) -> int:
                 "first_seed": args.first_seed, "variant": args.variant,
                 "config": {k: v for k, v in vars(cfg).items() if k != "motion"},
                 "command": shlex.join(["python", "benchmarks/composition.py", *argv])}
-    measured = []
-    for task in args.tasks:
-        gif_done = args.no_gif
-        for mode in args.modes:
-            runs = []
-            for seed in seeds:
-                problem = envs.make(task, None, seed)
-                row, replay = run(problem, mode, dataclasses.replace(cfg, seed=seed), checkpoints,
-                                  not args.no_scorers)
-                runs.append(row)
-                print(json.dumps({"task": task, "mode": mode, **row}), flush=True)
-                if row["success"] and not gif_done:
-                    d = out.parent / "composition"
-                    d.mkdir(parents=True, exist_ok=True)
-                    render_replay(problem.scene, replay, d / f"{task}.gif", d / f"{task}.png",
-                                  fps=10, width=320, height=240)
-                    gif_done = True
-            row = {"task": task, "mode": mode, **settings}
-            if mode == "basis":
-                row["basis_max_skeleton_length"] = BASIS_LENGTH
-            was = (rows.latest(log, "composition", args.variant, task=task, mode=mode,
-                               **search(row)) if args.extend else None)
-            if args.extend and was is None:
-                print(f"--extend: no earlier {task} {mode} row searched so: a new row")
-            if was is not None:  # --extend: a seed run again replaces its old run
-                runs = sorted([r for r in was["runs"] if r["seed"] not in seeds] + runs,
-                              key=lambda r: r["seed"])
-                row["extends"] = {k: was.get(k) for k in ("commit", "date", "seeds")}
-            row.update(summarise(task, mode, runs), seeds=[r["seed"] for r in runs])
-            if (vs := vs_generic(row, log + [row])) is not None:
-                row["vs_generic"] = vs
-            measured.append(rows.append(out, row))  # after every row: nothing lost
-            log.append(measured[-1])
+    shared = {"search": search_args, "scorers": not args.no_scorers, "gif": not args.no_gif,
+              "checkpoints": {m: str(Path(d).resolve()) for m, d in checkpoints.items()}}
+    groups = [(task, mode) for task in args.tasks for mode in args.modes]
+    tasks = [sweep.Task(f"{task}/{mode}/{seed}",
+                        {**shared, "task": task, "mode": mode, "seed": seed})
+             for task, mode in groups for seed in seeds]
+    job = None if runner.embedded else rows.sweep_file(out, "composition", solve_seed, shared)
+    measured, done, lost, gif_done = [], {}, [], set()
+
+    def render(task: str, mode: str, got: list[dict]) -> None:
+        """The task's first solved plan (modes and seeds in order) as a GIF and key frames."""
+        for r in got:
+            if args.no_gif or task in gif_done:
+                return
+            if r["run"]["success"] and r.get("_replay") is not None:
+                d = out.parent / "composition"
+                d.mkdir(parents=True, exist_ok=True)
+                problem = envs.make(task, None, r["run"]["seed"])
+                render_replay(problem.scene, r["_replay"], d / f"{task}.gif", d / f"{task}.png",
+                              fps=10, size=(320, 240))
+                gif_done.add(task)
+
+    def write(task: str, mode: str) -> None:
+        got = [done[f"{task}/{mode}/{seed}"] for seed in seeds]
+        if any(r.get("failed") for r in got):
+            lost.extend(f"{r['key']}: {r['error']}" for r in got if r.get("failed"))
+            print(f"{task} {mode}: no row, a solve failed", file=sys.stderr)
+            return
+        render(task, mode, got)
+        runs = [r["run"] for r in got]
+        row = {"task": task, "mode": mode, **settings}
+        if mode == "basis":
+            row["basis_max_skeleton_length"] = BASIS_LENGTH
+        was = (rows.latest(log, "composition", args.variant, task=task, mode=mode,
+                           **search(row)) if args.extend else None)
+        if args.extend and was is None:
+            print(f"--extend: no earlier {task} {mode} row searched so: a new row")
+        if was is not None:  # --extend: a seed run again replaces its old run
+            runs = sorted([r for r in was["runs"] if r["seed"] not in seeds] + runs,
+                          key=lambda r: r["seed"])
+            row["extends"] = {k: was.get(k) for k in ("commit", "date", "seeds")}
+        row.update(summarise(task, mode, runs), seeds=[r["seed"] for r in runs])
+        if (vs := vs_generic(row, log + [row])) is not None:
+            row["vs_generic"] = vs
+        measured.append(rows.append(out, row))  # after every row: nothing lost
+        log.append(measured[-1])
+
+    with runner:
+        pending = list(groups)
+        for result in runner.run(solve_seed, tasks, out=job, settings=shared,
+                                 desc="composition", unit="solve"):
+            done[result["key"]] = result
+            if not result.get("failed"):
+                task, mode, _ = result["key"].split("/")
+                print(json.dumps({"task": task, "mode": mode, **result["run"]}), flush=True)
+            while pending and all(f"{'/'.join(pending[0])}/{s}" in done for s in seeds):
+                write(*pending.pop(0))
+    if job is not None and not lost:
+        rows.sweep_done(job)
     print_table(measured)
     print(f"appended {len(measured)} rows to {out}; python -m benchmarks.report rebuilds "
           "docs/results.md")
+    if lost:
+        print(f"{len(lost)} solves failed ({lost[0]}); run the same command again to retry "
+              "them", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -20,6 +20,11 @@ generic's median over it: the most times fewer any sampler can show at the run's
 
 ``--reuse-generic`` takes the generic runs of each instance from the latest rows of the log
 measured with the same budget, particles, first batch, survivors, backtracks and time limit.
+
+With ``--workers N`` or ``--ray ADDRESS`` the instances of each side (and the self-play of a
+leave-one-object-out checkpoint) are solved on Ray workers (:mod:`learn.sweep`,
+docs/sweeps.md), the solves kept under the log's ``.sweeps/`` folder until the rows are written,
+so that the same command resumes after an interruption; without them, here, as before.
 """
 
 from __future__ import annotations
@@ -33,10 +38,17 @@ from pathlib import Path
 
 import envs
 from envs.macros import reference_macro
-from learn import checkpoint, selfplay
+from learn import checkpoint, selfplay, sweep
 from learn.evaluate import against_floor, against_generic, planner_config, solve_instances, summary
-from learn.train import LearnConfig, default_checkpoint, load_mechanism, train_mechanism
+from learn.train import (
+    LearnConfig,
+    default_checkpoint,
+    load_mechanism,
+    sampler_source,
+    train_mechanism,
+)
 from mjx_tamp.cli import add_batch_options
+from mjx_tamp.errors import SweepError
 from mjx_tamp.sim.cache import enable_compilation_cache
 
 try:
@@ -145,11 +157,16 @@ def main(argv=None) -> int:
                         "and time limit, which must exist; the rows name the log")
     p.add_argument("--combine", type=Path, nargs="+", default=None, metavar="LOG",
                    help="run nothing: append the rows of these logs to --out")
+    sweep.add_sweep_arguments(p)
     args = p.parse_args(argv)
     if args.loo_only and not args.loo:
         p.error("--loo-only needs --loo")
     if args.combine:
         return rows.merge(args.combine, args.out)
+    try:
+        runner = sweep.runner_from_args(args)
+    except SweepError as exc:
+        p.error(str(exc))
     enable_compilation_cache()
     cfg = planner_config(args.budget, args.particles, args.time_limit, args.first_batch,
                          args.survivors, args.backtracks)
@@ -170,8 +187,21 @@ def main(argv=None) -> int:
     def base_checkpoint(mech):
         return args.checkpoint if args.checkpoint is not None else default_checkpoint(mech)
 
-    measured = []
-    for mech in args.mechanisms:
+    jobs = []  # the result files of the sides solved on workers
+
+    def on_workers(mech, split, label, source=None) -> dict:
+        """What solve_instances takes to run a side on the workers (nothing: here)."""
+        if runner.embedded:
+            return {}
+        jobs.append(rows.sweep_file(args.out, f"{mech}-{split}-{label}".replace(":", "-"),
+                                    "learn.evaluate:instance_task",
+                                    {"search": search_settings(args), "seeds": seeds,
+                                     "source": source}))
+        return {"runner": runner, "source": source, "out": jobs[-1]}
+
+    def measure(mech: str) -> list[dict]:
+        """The rows of one mechanism, each appended to the log as it is measured."""
+        found = []
         objs = envs.variants(mech)
         evaluated = [o for o in objs if args.objects is None or o in args.objects]
         if not evaluated:
@@ -195,18 +225,21 @@ def main(argv=None) -> int:
                 train_mechanism(mech, ck, LearnConfig(selfplay=selfplay.SelfPlayConfig(
                     seeds=sp_seeds, objects=others,
                     procedural_seeds=tuple(range(100, 100 + args.loo_procedural)))),
-                    data_dir=data)
+                    data_dir=data, runner=runner)
                 splits.append((f"held_out_object:{o}", [o], ck, others))
         for split, objects, ck, trained in splits:
             trained_on = sorted(trained)
             if stored is None:
                 generic = solve_instances(mech, objects, seeds, cfg, reference_macro(mech),
-                                          None, "generic")
+                                          None, "generic", **on_workers(mech, split, "generic"))
             else:
                 generic = reused(stored, mech, split, objects, seeds, args.reuse_generic)
             macro, samplers = load_mechanism(ck, mech, cfg.candidates, args.temperature,
                                              use_scorers=not args.no_scorers)
-            learned = solve_instances(mech, objects, seeds, cfg, macro, samplers, "learned")
+            source = None if runner.embedded else sampler_source(
+                ck, mech, cfg.candidates, args.temperature, not args.no_scorers)
+            learned = solve_instances(mech, objects, seeds, cfg, macro, samplers, "learned",
+                                      **on_workers(mech, split, "learned", source))
             gs, gm, g1 = summary(generic)
             ls, lm, l1 = summary(learned)
             row = {"mechanism": mech, "split": split, "budget": args.budget,
@@ -220,8 +253,22 @@ def main(argv=None) -> int:
             if split != "held_out_seeds":
                 row.update(loo_seeds=args.loo_seeds, loo_procedural=args.loo_procedural)
             row.update(generic_runs=generic, learned_runs=learned)
-            measured.append(rows.append(args.out, row))  # after every split: nothing lost
+            found.append(rows.append(args.out, row))  # after every split: nothing lost
             print(json.dumps({k: v for k, v in row.items() if "runs" not in k}), flush=True)
+        return found
+
+    measured = []
+    try:
+        for mech in args.mechanisms:
+            measured += measure(mech)
+    except SweepError as exc:  # a solve failed: the rows before it are in the log
+        print(f"learned_vs_generic: {exc}; run the same command again to retry",
+              file=sys.stderr)
+        return 1
+    finally:
+        runner.close()
+    for job in jobs:  # every row is in the log
+        rows.sweep_done(job)
     print_table(measured)
     print(f"appended {len(measured)} rows to {args.out}; python -m benchmarks.report rebuilds "
           "docs/results.md")

@@ -13,6 +13,13 @@ the samples each sampler drew (like the seed's Fig. 9).
     python benchmarks/planning.py              # every object, 20 seeds (hours on 2 cores)
     python benchmarks/planning.py --envs hook --first-object --modes macro --seeds 5 \
         --seed-start 20 --append               # seeds 20-24 join the latest row's seeds
+
+Every seed is an independent solve (:func:`solve_seed`), run by a :class:`learn.sweep.Runner`
+(docs/sweeps.md): here, one after another, by default; with ``--workers N`` (local) or
+``--ray ADDRESS`` (a cluster) on Ray workers, a row appended once its seeds are all in and the
+rows before it are written (the serial run's order), the solves kept meanwhile in a result file
+under the log's ``.sweeps/`` folder, so that the same command run again after an interruption
+resumes.
 """
 
 from __future__ import annotations
@@ -30,6 +37,8 @@ import numpy as np
 
 import envs
 from envs.macros import reference_macro
+from learn import sweep
+from mjx_tamp.errors import SweepError
 from mjx_tamp.planner import Planner, PlannerConfig, ground_operators
 from mjx_tamp.sim.cache import enable_compilation_cache
 from mjx_tamp.symbolic import basis_schemas, skeletons, symbolic_state
@@ -74,6 +83,25 @@ def sequential(problem, mode: str, cfg: PlannerConfig, max_skeletons: int = 8) -
         if r.success:
             return {"success": True, "samples": used, "wall_s": time.perf_counter() - t0}
     return {"success": False, "samples": used, "wall_s": time.perf_counter() - t0}
+
+
+def planner_config(budget: int, time_limit_s: float) -> PlannerConfig:
+    """The planner settings of the benchmark (generic samplers, native rollouts)."""
+    return PlannerConfig(particles=32, candidates=8, rounds=6, budget=budget, backend="mujoco",
+                         max_skeletons=8, time_limit_s=time_limit_s)
+
+
+def solve_seed(settings: dict) -> dict:
+    """A sweep task: one seed of an environment, object and mode, batched (``run``) and, with
+    ``sequential``, by the sequential baseline on the same instance (``seq``)."""
+    seed = settings["seed"]
+    cfg = dataclasses.replace(planner_config(settings["budget"], settings["time_limit_s"]),
+                              seed=seed)
+    problem = envs.make(settings["env"], settings["obj"], seed)
+    out = {"run": {"seed": seed, **batched(problem, settings["mode"], cfg)}}
+    if settings["sequential"]:
+        out["seq"] = {"seed": seed, **sequential(problem, settings["mode"], cfg)}
+    return out
 
 
 def summarise(rows: list[dict]) -> dict:
@@ -126,54 +154,76 @@ def main(argv=None) -> int:
                         "docs/results.md")
     p.add_argument("--combine", type=Path, nargs="+", default=None, metavar="LOG",
                    help="run nothing: append the rows of these logs to --out")
+    sweep.add_sweep_arguments(p)
     args = p.parse_args(argv)
     if args.combine:
         return rows.merge(args.combine, args.out)
+    try:
+        runner = sweep.runner_from_args(args)
+    except SweepError as exc:
+        p.error(str(exc))
     enable_compilation_cache()
     n_seeds = args.seeds or (2 if args.quick else 20)
-    cfg = PlannerConfig(particles=32, candidates=8, rounds=6, budget=args.budget,
-                        backend="mujoco", max_skeletons=8,
-                        time_limit_s=args.time_limit or (300.0 if args.quick else 1200.0))
+    cfg = planner_config(args.budget, args.time_limit or (300.0 if args.quick else 1200.0))
     argv = sys.argv[1:] if argv is None else list(argv)
     log = rows.read(args.out) if args.append else []
     config = {k: v for k, v in vars(cfg).items() if k != "motion"}
-    measured = []
+    seeds = list(range(args.seed_start, args.seed_start + n_seeds))
+    groups = []  # (env, obj, mode) in the order measured
     for env in args.envs:
         objs = envs.variants(env)
         if args.quick or args.first_object:
             objs = objs[:1]
         elif args.other_objects:
             objs = objs[1:]
-        for obj in objs:
-            for mode in args.modes:
-                runs, seq = [], []
-                seeds = list(range(args.seed_start, args.seed_start + n_seeds))
-                for seed in seeds:
-                    problem = envs.make(env, obj, seed)
-                    runs.append({"seed": seed,
-                                 **batched(problem, mode, dataclasses.replace(cfg, seed=seed))})
-                    if args.sequential:
-                        seq.append({"seed": seed, **sequential(
-                            problem, mode, dataclasses.replace(cfg, seed=seed))})
-                settings = {"env": env, "obj": obj, "mode": mode, "budget": cfg.budget,
-                            "time_limit_s": cfg.time_limit_s}
-                extends = None
-                was = rows.latest(log, "planning", args.variant, **settings) if log else None
-                if was is not None:  # --append: this row's earlier seeds come first
-                    runs = was.get("runs", []) + runs
-                    seq = was.get("sequential_runs", []) + seq
-                    seeds = was["seeds"] + seeds if was.get("seeds") is not None else None
-                    extends = {k: was.get(k) for k in ("commit", "date", "seeds")}
-                row = {**settings, "variant": args.variant,
-                       **make_row(env, obj, mode, runs, seq), "seeds": seeds,
-                       "particles": cfg.particles, "sequential_baseline": args.sequential,
-                       "quick": args.quick, "config": config,
-                       "command": shlex.join(["python", "benchmarks/planning.py", *argv])}
-                if extends:
-                    row["extends"] = extends
-                # appended after every row, so an interrupted run keeps what it measured
-                measured.append(rows.append(args.out, row))
-                print(json.dumps({k: v for k, v in row.items() if "runs" not in k}), flush=True)
+        groups += [(env, obj, mode) for obj in objs for mode in args.modes]
+    shared = {"budget": cfg.budget, "time_limit_s": cfg.time_limit_s,
+              "sequential": args.sequential}
+    tasks = [sweep.Task(f"{env}/{obj}/{mode}/{seed}",
+                        {**shared, "env": env, "obj": obj, "mode": mode, "seed": seed})
+             for env, obj, mode in groups for seed in seeds]
+    job = None if runner.embedded else rows.sweep_file(args.out, "planning", solve_seed,
+                                                       shared)
+    measured, done, lost = [], {}, []
+
+    def write(env, obj, mode):
+        got = [done[f"{env}/{obj}/{mode}/{seed}"] for seed in seeds]
+        if any(r.get("failed") for r in got):
+            lost.extend(f"{r['key']}: {r['error']}" for r in got if r.get("failed"))
+            print(f"{env} {obj} {mode}: no row, a solve failed", file=sys.stderr)
+            return
+        runs = [r["run"] for r in got]
+        seq = [r["seq"] for r in got] if args.sequential else []
+        row_seeds = list(seeds)
+        settings = {"env": env, "obj": obj, "mode": mode, "budget": cfg.budget,
+                    "time_limit_s": cfg.time_limit_s}
+        extends = None
+        was = rows.latest(log, "planning", args.variant, **settings) if log else None
+        if was is not None:  # --append: this row's earlier seeds come first
+            runs = was.get("runs", []) + runs
+            seq = was.get("sequential_runs", []) + seq
+            row_seeds = was["seeds"] + row_seeds if was.get("seeds") is not None else None
+            extends = {k: was.get(k) for k in ("commit", "date", "seeds")}
+        row = {**settings, "variant": args.variant,
+               **make_row(env, obj, mode, runs, seq), "seeds": row_seeds,
+               "particles": cfg.particles, "sequential_baseline": args.sequential,
+               "quick": args.quick, "config": config,
+               "command": shlex.join(["python", "benchmarks/planning.py", *argv])}
+        if extends:
+            row["extends"] = extends
+        # appended after every row, so an interrupted run keeps what it measured
+        measured.append(rows.append(args.out, row))
+        print(json.dumps({k: v for k, v in row.items() if "runs" not in k}), flush=True)
+
+    with runner:
+        pending = list(groups)
+        for result in runner.run(solve_seed, tasks, out=job, settings=shared,
+                                 desc="planning", unit="solve"):
+            done[result["key"]] = result
+            while pending and all(f"{'/'.join(pending[0])}/{s}" in done for s in seeds):
+                write(*pending.pop(0))
+    if job is not None and not lost:
+        rows.sweep_done(job)
     print(f"\n{'env':<15}{'obj':<13}{'mode':<7}{'success':>8}{'med samples':>12}"
           f"{'p90':>8}{'med wall s':>11}{'seq wall s':>11}")
     for r in measured:
@@ -184,6 +234,10 @@ def main(argv=None) -> int:
               f"{(round(seq['median_wall_s'], 1) if seq.get('median_wall_s') else '-'):>11}")
     print(f"appended {len(measured)} rows to {args.out}; python -m benchmarks.report rebuilds "
           "docs/results.md")
+    if lost:
+        print(f"{len(lost)} solves failed ({lost[0]}); run the same command again to retry "
+              "them", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -9,80 +9,23 @@ UTC ``date``. A variant run is rows with their own settings in the same log, nev
 
 from __future__ import annotations
 
-import datetime
-import importlib.metadata
+import hashlib
 import json
 import os
-import platform
-import subprocess
-import sys
 import warnings
 from pathlib import Path
+
+from learn import provenance
+from learn.provenance import machine, now  # re-exported: rows.machine(), rows.now()
 
 RESULTS = Path(__file__).parent / "results"
 REPO = Path(__file__).resolve().parent.parent
 
 
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def _version(package: str) -> str | None:
-    try:
-        return importlib.metadata.version(package)
-    except importlib.metadata.PackageNotFoundError:
-        return None
-
-
-def machine() -> dict:
-    """Where a row was measured, without the host's name: cores, CPU model, memory (GiB), OS,
-    Python and the jax, jaxlib and mujoco versions; the accelerator kind when jax is already
-    imported (importing it here would cost seconds and could claim a device)."""
-    try:
-        memory = round(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30, 1)
-    except (AttributeError, OSError, ValueError):
-        memory = None
-    out = {"cores": os.cpu_count(), "cpu": _cpu_model(), "memory_gib": memory,
-           "os": platform.platform(terse=True), "python": platform.python_version(),
-           **{p: _version(p) for p in ("jax", "jaxlib", "mujoco")}}
-    if "jax" in sys.modules:
-        try:
-            device = sys.modules["jax"].devices()[0]
-            kind = str(device.device_kind)
-            out["device"] = (device.platform if kind.lower() == device.platform
-                             else f"{device.platform}: {kind}")
-        except Exception:  # a broken backend must not lose the row
-            pass
-    return out
-
-
-def _git(*args: str) -> str | None:
-    try:
-        done = subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True,
-                              timeout=10)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return done.stdout.strip() if done.returncode == 0 else None
-
-
 def commit() -> str | None:
-    """HEAD's short hash, with ``+dirty`` where tracked files have uncommitted changes (the
-    row then came from code no commit holds); None outside a git checkout."""
-    head = _git("rev-parse", "--short", "HEAD")
-    if head is None:
-        return None
-    dirty = _git("status", "--porcelain", "--untracked-files=no")
-    return head + ("+dirty" if dirty else "")
-
-
-def now() -> str:
-    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    """HEAD's short hash of this checkout (:data:`REPO`), ``+dirty`` where tracked files have
+    uncommitted changes; None outside a git checkout (:func:`learn.provenance.commit`)."""
+    return provenance.commit(REPO)
 
 
 STARTED = now()
@@ -163,3 +106,31 @@ def latest(found: list[dict], benchmark: str, variant: str | None = None,
                                                    for k, v in settings.items()):
             return row
     return None
+
+
+SWEEPS = ".sweeps"
+"""The folder beside a log where a benchmark run on workers keeps its solves until its rows are
+written (``learn.sweep`` result files)."""
+
+
+def sweep_file(log: Path | str, name: str, function, settings: dict) -> Path:
+    """The result file of a benchmark's sweep, ``<log's folder>/.sweeps/<log's stem>/<name>-<hash>
+    .jsonl``: the hash of the function, its settings and the commit, so that the same command
+    at the same commit resumes from it and any other run gets a file of its own."""
+    from learn.sweep import function_name
+
+    text = json.dumps([function_name(function), settings, commit()], sort_keys=True)
+    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
+    log = Path(log)
+    return log.parent / SWEEPS / log.stem / f"{name}-{digest}.jsonl"
+
+
+def sweep_done(path: Path) -> None:
+    """Deletes a sweep's result file once the rows made from it are in their log (and its
+    folders where they are left empty)."""
+    path.unlink(missing_ok=True)
+    for folder in (path.parent, path.parent.parent):
+        try:
+            folder.rmdir()
+        except OSError:  # not empty
+            break

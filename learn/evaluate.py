@@ -6,7 +6,9 @@ at every step (the lever's learned weight grasp survives its rollouts less often
 generic one). Which one pays is decided end to end: :func:`select_steps` puts each learned step
 back on the generic sampler in turn and keeps the change where the median samples to the first
 solution fall to :data:`MIN_GAIN` of the best so far or below, with no more instances unsolved.
-The weights stay in the checkpoint; only the macro stops naming the steps put back.
+The weights stay in the checkpoint; only the macro stops naming the steps put back. The solves
+of one configuration are independent: they run on a :class:`learn.sweep.Runner` (in this
+process by default, or on Ray workers with ``--workers`` / ``--ray``).
 
     python -m learn.evaluate --mechanism lever                      # every solve, the median
     python -m learn.evaluate --mechanism lever --select --out D     # and write D with the choice
@@ -26,9 +28,9 @@ from pathlib import Path
 import numpy as np
 
 import envs
-from learn import checkpoint
-from learn.induction import macro_to_json
-from mjx_tamp.errors import ConfigError, MjxTampError
+from learn import checkpoint, sweep
+from learn.induction import macro_from_json, macro_to_json
+from mjx_tamp.errors import ConfigError, MjxTampError, SweepError
 from mjx_tamp.planner import Planner, PlannerConfig
 from mjx_tamp.symbolic import Macro
 
@@ -52,23 +54,65 @@ def planner_config(budget: int = 2000, particles: int = 8, time_limit_s: float =
                          survivors=survivors, backtracks=backtracks)
 
 
+def solve_instance(mechanism: str, obj: str, seed: int, cfg: PlannerConfig, macro: Macro,
+                   samplers) -> dict:
+    """One solve of ``macro`` on (object, seed): its success, rolled-out samples, wall time,
+    candidates drawn per sampler and per-step [rolled out, survived]."""
+    p = envs.make(mechanism, obj, seed)
+    r = Planner(p.scene, dataclasses.replace(cfg, seed=seed), samplers).solve(
+        p.state, p.goal, [macro])
+    return {"obj": obj, "seed": seed, "success": r.success, "samples": r.rolled_out,
+            "wall_s": round(r.wall_s, 1),
+            "drawn": {k: v["candidates"] for k, v in r.sampler_counts.items()},
+            "step_yield": step_yields(r.accounting)}
+
+
+def instance_task(settings: dict) -> dict:
+    """A sweep task: :func:`solve_instance` from JSON settings (mechanism, obj, seed, config,
+    macro, samplers: a :func:`learn.train.sampler_source` or None for the generic ones)."""
+    from learn.train import samplers_of
+
+    samplers = samplers_of(settings["samplers"]) if settings["samplers"] else None
+    return solve_instance(settings["mechanism"], settings["obj"], settings["seed"],
+                          sweep.from_json(PlannerConfig, settings["config"]),
+                          macro_from_json(settings["macro"]), samplers)
+
+
 def solve_instances(mechanism: str, objects, seeds, cfg: PlannerConfig, macro: Macro,
-                    samplers, label: str, log=_print) -> list[dict]:
-    """One solve of ``macro`` per (object, seed); per run its success, rolled-out samples,
-    wall time, candidates drawn per sampler and per-step [rolled out, survived]."""
-    runs = []
-    for obj in objects:
-        for seed in seeds:
-            p = envs.make(mechanism, obj, seed)
-            r = Planner(p.scene, dataclasses.replace(cfg, seed=seed), samplers).solve(
-                p.state, p.goal, [macro])
-            log(f"  {mechanism} {obj} seed {seed} ({label}): success={r.success}, "
-                f"{r.rolled_out} samples, {r.wall_s:.0f} s")
-            runs.append({"obj": obj, "seed": seed, "success": r.success,
-                         "samples": r.rolled_out, "wall_s": round(r.wall_s, 1),
-                         "drawn": {k: v["candidates"] for k, v in r.sampler_counts.items()},
-                         "step_yield": step_yields(r.accounting)})
-    return runs
+                    samplers, label: str, log=_print, runner: sweep.Runner | None = None,
+                    source: dict | None = None, out: Path | None = None) -> list[dict]:
+    """:func:`solve_instance` per (object, seed), in that order, on ``runner`` (default: here,
+    one after another); on workers, ``source`` (:func:`learn.train.sampler_source`) says how
+    they load ``samplers``. ``out``: the sweep's result file (resumable). A solve that fails
+    raises :class:`SweepError` once the others are done."""
+    runner = runner or sweep.Runner()
+    if samplers and source is None and not runner.embedded:
+        raise ConfigError("learned samplers on workers need source, how a worker loads them "
+                          "(learn.train.sampler_source)")
+    shared = {"mechanism": mechanism, "config": sweep.to_json(cfg),
+              "macro": macro_to_json(macro), "samplers": source if samplers else None}
+    tasks = [sweep.Task(f"{obj}_s{seed}", {**shared, "obj": obj, "seed": seed})
+             for obj in objects for seed in seeds]
+
+    def local(settings):  # here: the macro and samplers already in hand
+        return solve_instance(mechanism, settings["obj"], settings["seed"], cfg, macro,
+                              samplers)
+
+    runs, lost = {}, []
+    for row in runner.run(instance_task, tasks, out=out, settings=shared, local=local,
+                          desc=f"{mechanism} {label}", unit="solve"):
+        if row.get("failed"):
+            lost.append(f"{row['key']}: {row['error']}")
+            log(f"  {mechanism} {row['key']} ({label}): failed: {row['error']}")
+            continue
+        runs[row["key"]] = sweep.payload(row)
+        r = runs[row["key"]]
+        log(f"  {mechanism} {r['obj']} seed {r['seed']} ({label}): success={r['success']}, "
+            f"{r['samples']} samples, {r['wall_s']:.0f} s")
+    if lost:
+        raise SweepError(f"{mechanism} ({label}): {len(lost)} of {len(tasks)} solves failed "
+                         f"({lost[0]})")
+    return [runs[t.key] for t in tasks]
 
 
 def pooled(per_step: list) -> list[list[int]]:
@@ -244,12 +288,13 @@ def evaluated_objects(meta: dict, mechanism: str) -> tuple[str, ...]:
 
 def evaluate_checkpoint(directory: str | Path, mechanism: str, seeds: int = 2,
                         select: bool = False, out: str | Path | None = None,
-                        cfg: PlannerConfig | None = None, log=_print) -> dict:
+                        cfg: PlannerConfig | None = None, log=_print,
+                        runner: sweep.Runner | None = None) -> dict:
     """Solves ``seeds`` validation seeds per trained object with the checkpoint's macro (and,
-    with ``select``, with its steps put back on the generic sampler in turn); writes the
-    report (and the chosen macro) into ``out``'s meta.json, ``out`` a copy of ``directory``
-    unless they are the same. Returns the report."""
-    from learn.train import load_mechanism  # train imports this module
+    with ``select``, with its steps put back on the generic sampler in turn) on ``runner``
+    (default: here); writes the report (and the chosen macro) into ``out``'s meta.json,
+    ``out`` a copy of ``directory`` unless they are the same. Returns the report."""
+    from learn.train import load_mechanism, sampler_source  # train imports this module
 
     if seeds < 1:
         raise ConfigError(f"evaluation seeds must be at least 1, got {seeds}")
@@ -259,9 +304,11 @@ def evaluate_checkpoint(directory: str | Path, mechanism: str, seeds: int = 2,
     objects = evaluated_objects(meta, mechanism)
     seed_list = list(range(EVAL_SEEDS, EVAL_SEEDS + seeds))
     macro, samplers = load_mechanism(directory, mechanism, cfg.candidates)
+    source = sampler_source(directory, mechanism, cfg.candidates)
 
     def evaluate_macro(m, label):
-        return solve_instances(mechanism, objects, seed_list, cfg, m, samplers, label, log)
+        return solve_instances(mechanism, objects, seed_list, cfg, m, samplers, label, log,
+                               runner, source)
 
     if select:
         chosen, report = select_steps(evaluate_macro, macro, cfg.budget, log)
@@ -300,6 +347,7 @@ def main(argv: list[str] | None = None) -> int:
                         "what lowers the median samples (needs --out)")
     p.add_argument("--out", type=Path, default=None,
                    help="write the checkpoint with the report (and the choice) here")
+    sweep.add_sweep_arguments(p)
     args = p.parse_args(argv)
     if args.select and args.out is None:
         p.error("--select needs --out (the checkpoint to write)")
@@ -308,8 +356,10 @@ def main(argv: list[str] | None = None) -> int:
 
     enable_compilation_cache()
     try:
-        evaluate_checkpoint(args.checkpoint or default_checkpoint(args.mechanism),
-                            args.mechanism, args.seeds, args.select, args.out)
+        with sweep.runner_from_args(args) as runner:
+            evaluate_checkpoint(args.checkpoint or default_checkpoint(args.mechanism),
+                                args.mechanism, args.seeds, args.select, args.out,
+                                runner=runner)
     except MjxTampError as exc:
         print(f"evaluate: error: {exc}", file=sys.stderr)
         return 2

@@ -11,21 +11,30 @@ whose manifest (``selfplay.json``: macro, feature spec, planner settings) matche
 A *refinement round* runs the same on further seeds with the samplers learned from the first
 round: where a generic step rarely succeeds (the hook's generic pull), the first round leaves
 a model few winners to fit, and the learned samplers find many more.
+
+The instances are independent solves, run by a :class:`learn.sweep.Runner`: in this process
+by default, or on Ray workers (:func:`instance_task` rebuilds an instance's macro, settings and
+samplers from JSON). A worker returns the instance's arrays and this process writes the file,
+so an instance is written once, whole, wherever it was solved.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
+import os
 from pathlib import Path
 
 import numpy as np
 
 import envs
+from learn import sweep
 from learn.features import FeatureSpec, slot_name
+from learn.induction import macro_from_json, macro_to_json
 from learn.sampler import training_pairs
 from mjx_tamp.actions import roles_of
-from mjx_tamp.errors import ConfigError
+from mjx_tamp.errors import ConfigError, SweepError
 from mjx_tamp.planner import Planner, PlannerConfig
 from mjx_tamp.symbolic import Macro, basis_schemas, ground_op
 
@@ -116,73 +125,133 @@ def instances(mechanism: str, config: SelfPlayConfig) -> list[tuple[str, int]]:
 
 def collect(mechanism: str, macro: Macro, demo_roles: dict[str, str], out: str | Path,
             config: SelfPlayConfig = SelfPlayConfig(), spec: FeatureSpec = FeatureSpec(),
-            progress=None, samplers: dict | None = None, samplers_from: str | None = None
-            ) -> list[Path]:
+            progress=None, samplers: dict | None = None, samplers_from: str | None = None,
+            runner: sweep.Runner | None = None, source: dict | None = None) -> list[Path]:
     """Runs self-play on every (object, seed) of ``config``; returns the instance files.
     With ``samplers`` (the planner's learned ones, named by ``macro``'s steps) it is a
     refinement round: the macro's steps draw from them, and ``samplers_from`` (required then)
-    names them in the manifest, so that data drawn by other samplers is never reused."""
-    from tqdm.auto import tqdm
-
+    names them in the manifest, so that data drawn by other samplers is never reused. The
+    instances not on disk are solved on ``runner`` (default: here, one after another); on
+    workers, ``source`` (:func:`learn.train.sampler_source`) says how they load ``samplers``.
+    An instance that fails is left out (:class:`SweepError` once the others are written)."""
     if samplers is not None and not samplers_from:
         raise ConfigError("self-play with learned samplers needs samplers_from, what names "
                           "them in the dataset's manifest")
+    runner = runner or sweep.Runner()
+    if samplers is not None and source is None and not runner.embedded:
+        raise ConfigError("self-play with learned samplers on workers needs source, how a "
+                          "worker loads them (learn.train.sampler_source)")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     _claim(out, manifest(mechanism, macro, config, spec,
                          samplers_from if samplers is not None else None))
-    files = []
-    for obj, seed in tqdm(instances(mechanism, config), desc=f"self-play {mechanism}",
-                          unit="instance"):
-        path = out / f"{obj}_s{seed}.npz"
-        files.append(path)
-        if path.exists():
+    files = [out / f"{obj}_s{seed}.npz" for obj, seed in instances(mechanism, config)]
+    shared = {"mechanism": mechanism, "macro": macro_to_json(macro), "demo_roles": demo_roles,
+              "config": sweep.to_json(config), "spec": spec.to_dict(),
+              "samplers": source if samplers is not None else None}
+    tasks = {f.stem: sweep.Task(f.stem, {**shared, "obj": obj, "seed": seed})
+             for f, (obj, seed) in zip(files, instances(mechanism, config), strict=True)
+             if not f.exists()}
+
+    def local(settings):  # here: the objects already in hand
+        return _row(*play(mechanism, macro, demo_roles, settings["obj"], settings["seed"],
+                          config, spec, samplers))
+
+    lost = []
+    for row in runner.run(instance_task, tasks.values(), local=local,
+                          desc=f"self-play {mechanism}", unit="instance", progress=True):
+        if row.get("failed"):
+            lost.append(f"{row['key']}: {row['error']}")
+            if progress:
+                progress(f"{row['key']}: failed after {row['attempts']} tries: {row['error']}")
             continue
-        problem = envs.make(mechanism, obj, seed)
-        rows: dict[int, dict[str, list]] = {}
-
-        def record(k, op, slot, qpos, values, ok, ids, problem=problem, rows=rows):
-            name = slot_name(slot)
-            ctx, par = training_pairs(slot, problem.scene, roles_of(op), qpos, values[name],
-                                      spec)
-            r = rows.setdefault(k, {"slot": name, "ctx": [], "par": [], "ok": [], "id": []})
-            r["ctx"].append(ctx)
-            r["par"].append(par)
-            r["ok"].append(np.asarray(ok))
-            r["id"].append(np.asarray(ids))
-
-        cfg = dataclasses.replace(config.planner, seed=seed)
-        planner = Planner(problem.scene, cfg, samplers, recorder=record)
-        op = bind_macro(macro, demo_roles, problem.roles)
-        rolled, idle, solved = 0, 0, 0
-        winners: set[int] = set()
-        # Like the planner's round-robin: a skeleton that dies at a step is retried with fresh
-        # samples; here also after a success, since every solution adds winners to learn from.
-        for attempt in range(config.max_attempts):
-            result = planner.solve_skeleton(problem.state, problem.goal, [op], [macro],
-                                            attempt=attempt, budget=cfg.budget - rolled)
-            rolled += result.rolled_out
-            idle = idle + 1 if result.rolled_out == 0 else 0
-            if result.success:
-                solved += 1
-                winners.update(result.success_ids)
-            if solved >= config.solutions or rolled >= cfg.budget or idle >= 3:
-                break
-        arrays = {}
-        for k, r in rows.items():
-            ids = np.concatenate(r["id"])
-            arrays[f"ctx{k}"] = np.concatenate(r["ctx"]).astype(np.float32)
-            arrays[f"par{k}"] = np.concatenate(r["par"]).astype(np.float32)
-            arrays[f"ok{k}"] = np.concatenate(r["ok"])
-            arrays[f"win{k}"] = np.isin(ids, list(winners))
-        head = {"mechanism": mechanism, "obj": obj, "seed": seed, "solved": solved > 0,
-                "solutions": solved, "rolled_out": rolled, "attempts": attempt + 1,
-                "slots": {str(k): r["slot"] for k, r in rows.items()}}
-        np.savez_compressed(path, header=np.array(json.dumps(head)), **arrays)
+        head = row["head"]
+        _save(out / f"{row['key']}.npz", head, row["arrays"])
         if progress:
-            progress(f"{obj} seed {seed}: {solved} solutions, {len(winners)} winners, "
-                     f"{rolled} rolled out in {attempt + 1} attempts")
+            progress(f"{head['obj']} seed {head['seed']}: {head['solutions']} solutions, "
+                     f"{row['winners']} winners, {head['rolled_out']} rolled out in "
+                     f"{head['attempts']} attempts")
+    if lost:
+        raise SweepError(f"self-play {mechanism}: {len(lost)} instances failed ({lost[0]}); "
+                         f"the others are in {out}, and a run again retries only those")
     return files
+
+
+def play(mechanism: str, macro: Macro, demo_roles: dict[str, str], obj: str, seed: int,
+         config: SelfPlayConfig, spec: FeatureSpec, samplers: dict | None = None
+         ) -> tuple[dict, dict, int]:
+    """Self-play on one instance: (header, arrays per step, winners)."""
+    problem = envs.make(mechanism, obj, seed)
+    rows: dict[int, dict[str, list]] = {}
+
+    def record(k, op, slot, qpos, values, ok, ids):
+        name = slot_name(slot)
+        ctx, par = training_pairs(slot, problem.scene, roles_of(op), qpos, values[name], spec)
+        r = rows.setdefault(k, {"slot": name, "ctx": [], "par": [], "ok": [], "id": []})
+        r["ctx"].append(ctx)
+        r["par"].append(par)
+        r["ok"].append(np.asarray(ok))
+        r["id"].append(np.asarray(ids))
+
+    cfg = dataclasses.replace(config.planner, seed=seed)
+    planner = Planner(problem.scene, cfg, samplers, recorder=record)
+    op = bind_macro(macro, demo_roles, problem.roles)
+    rolled, idle, solved = 0, 0, 0
+    winners: set[int] = set()
+    # Like the planner's round-robin: a skeleton that dies at a step is retried with fresh
+    # samples; here also after a success, since every solution adds winners to learn from.
+    for attempt in range(config.max_attempts):
+        result = planner.solve_skeleton(problem.state, problem.goal, [op], [macro],
+                                        attempt=attempt, budget=cfg.budget - rolled)
+        rolled += result.rolled_out
+        idle = idle + 1 if result.rolled_out == 0 else 0
+        if result.success:
+            solved += 1
+            winners.update(result.success_ids)
+        if solved >= config.solutions or rolled >= cfg.budget or idle >= 3:
+            break
+    arrays = {}
+    for k, r in rows.items():
+        ids = np.concatenate(r["id"])
+        arrays[f"ctx{k}"] = np.concatenate(r["ctx"]).astype(np.float32)
+        arrays[f"par{k}"] = np.concatenate(r["par"]).astype(np.float32)
+        arrays[f"ok{k}"] = np.concatenate(r["ok"])
+        arrays[f"win{k}"] = np.isin(ids, list(winners))
+    head = {"mechanism": mechanism, "obj": obj, "seed": seed, "solved": solved > 0,
+            "solutions": solved, "rolled_out": rolled, "attempts": attempt + 1,
+            "slots": {str(k): r["slot"] for k, r in rows.items()}}
+    return head, arrays, len(winners)
+
+
+def _row(head: dict, arrays: dict, winners: int) -> dict:
+    return {"head": head, "arrays": arrays, "winners": winners}
+
+
+@functools.lru_cache(maxsize=16)
+def _macro(text: str) -> Macro:
+    return macro_from_json(json.loads(text))
+
+
+def instance_task(settings: dict) -> dict:
+    """A sweep task (:func:`collect` on workers): one instance's self-play from JSON settings
+    (mechanism, macro, demo_roles, config, spec, samplers, obj, seed); the row holds the
+    instance's header, arrays and winners. The macro and samplers are built once per worker."""
+    from learn.train import samplers_of
+
+    samplers = samplers_of(settings["samplers"]) if settings["samplers"] else None
+    return _row(*play(settings["mechanism"], _macro(json.dumps(settings["macro"])),
+                      settings["demo_roles"], settings["obj"], settings["seed"],
+                      sweep.from_json(SelfPlayConfig, settings["config"]),
+                      FeatureSpec.from_dict(settings["spec"]), samplers))
+
+
+def _save(path: Path, head: dict, arrays: dict) -> None:
+    """Writes an instance file whole or not at all (a temporary file renamed), so that an
+    interrupted write never leaves a file that the next run would take as done."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        np.savez_compressed(f, header=np.array(json.dumps(head)), **arrays)
+    os.replace(tmp, path)
 
 
 def load(files: list[Path]) -> dict[int, dict[str, np.ndarray]]:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import sys
 import time
 from pathlib import Path
@@ -26,7 +27,7 @@ import numpy as np
 
 import envs
 from envs.objects import make_object
-from learn import checkpoint, evaluate, mdn, scorer, selfplay
+from learn import checkpoint, evaluate, mdn, scorer, selfplay, sweep
 from learn.features import FeatureSpec, context_dim, param_dim, shape_features
 from learn.induction import induce, macro_from_json, macro_to_json
 from learn.sampler import LearnedSampler
@@ -74,9 +75,10 @@ def dataset_dir(mechanism: str, data_dir: str | Path | None) -> Path:
     return Path(data_dir) if data_dir is not None else Path("out/selfplay") / mechanism
 
 
-def _self_play(mechanism, config, log, data_dir):
-    """Demonstration -> induced macro -> self-play dataset (resumable); returns (macro, demo
-    problem, rows per step, induction seconds, self-play seconds)."""
+def _self_play(mechanism, config, log, data_dir, runner=None):
+    """Demonstration -> induced macro -> self-play dataset (resumable; on ``runner``'s
+    workers); returns (macro, demo problem, rows per step, induction seconds, self-play
+    seconds)."""
     t0 = time.perf_counter()
     data_dir = dataset_dir(mechanism, data_dir)
     rec = Recording.load(DEMOS / f"{mechanism}.npz")
@@ -86,7 +88,7 @@ def _self_play(mechanism, config, log, data_dir):
                                                for s in macro.steps))
     t_ind = time.perf_counter()
     files = selfplay.collect(mechanism, macro, demo.roles, data_dir,
-                             config.selfplay, progress=log)
+                             config.selfplay, progress=log, runner=runner)
     return macro, demo, selfplay.load(files), t_ind - t0, time.perf_counter() - t_ind
 
 
@@ -198,14 +200,16 @@ def _shapes_meta(mechanism: str, extra: dict, spec: FeatureSpec) -> dict[str, li
 
 
 def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = LearnConfig(),
-                    log=print, data_dir: str | Path | None = None) -> Path:
+                    log=print, data_dir: str | Path | None = None,
+                    runner: sweep.Runner | None = None) -> Path:
     """Runs the whole pipeline; returns the checkpoint directory ``workdir``. The self-play
     dataset goes to ``data_dir`` (default ``out/selfplay/<mechanism>``; it is resumable), a
-    refinement round's (``config.refine``) to its ``refine`` subdirectory."""
+    refinement round's (``config.refine``) to its ``refine`` subdirectory. Self-play and the
+    evaluation solve their instances on ``runner`` (default: in this process)."""
     t0 = time.perf_counter()
     workdir = Path(workdir)
     data_dir = dataset_dir(mechanism, data_dir)
-    macro, demo, data, t_ind, t_sp = _self_play(mechanism, config, log, data_dir)
+    macro, demo, data, t_ind, t_sp = _self_play(mechanism, config, log, data_dir, runner)
     spec = FeatureSpec()
     learned, models, scorers, metrics = _fit_steps(mechanism, macro, data, config, spec, log)
     timing = {"induction_s": round(t_ind, 2), "selfplay_s": round(t_sp, 2),
@@ -223,7 +227,9 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
                              "it draws from the generic samplers")
         files = selfplay.collect(mechanism, lmacro, demo.roles, data_dir / "refine",
                                  config.refine, spec, progress=log, samplers=samplers,
-                                 samplers_from=first)
+                                 samplers_from=first, runner=runner,
+                                 source=sampler_source(workdir, mechanism,
+                                                       config.refine.planner.candidates))
         t_ref = time.perf_counter() - t1
         merged = merge_rounds(data, selfplay.load(files))
         learned, models, scorers, metrics = _fit_steps(mechanism, macro, merged, config, spec,
@@ -237,20 +243,20 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
     log(f"wrote {workdir} ({timing})")
     if config.eval_seeds:
         evaluate.evaluate_checkpoint(workdir, mechanism, config.eval_seeds, config.select_steps,
-                                     out=workdir, log=log)
+                                     out=workdir, log=log, runner=runner)
     return workdir
 
 
 def add_scorers(mechanism: str, base: str | Path, workdir: str | Path,
                 config: LearnConfig = LearnConfig(), log=print,
-                data_dir: str | Path | None = None) -> Path:
+                data_dir: str | Path | None = None, runner: sweep.Runner | None = None) -> Path:
     """Keeps the mixture networks of checkpoint ``base`` and fits its success scorers afresh
     on the self-play dataset of ``config`` (collected where missing); writes ``workdir``. A
     scorer is fit on generic rollouts, so it does not depend on the networks: a dataset
     collected later serves a checkpoint trained on an earlier one."""
     t0 = time.perf_counter()
     models, _, meta = checkpoint.load_with_scorers(base, mechanism)
-    _, _, data, t_ind, t_sp = _self_play(mechanism, config, log, data_dir)
+    _, _, data, t_ind, t_sp = _self_play(mechanism, config, log, data_dir, runner)
     spec = FeatureSpec.from_dict(meta.get("feature_spec") or {})
     scorers, metrics = {}, {k: dict(v) for k, v in meta.get("metrics", {}).items()}
     for key in models:
@@ -311,6 +317,35 @@ def load_mechanism(directory: str | Path, mechanism: str | None = None,
                                   f"feature spec version {spec.version} ({exc})") from exc
         samplers[name] = {SlotKind(slot): sampler}
     return macro, samplers
+
+
+def sampler_source(directory: str | Path, mechanism: str, candidates: int = 8,
+                   temperature: float = 1.0, use_scorers: bool = True) -> dict:
+    """How a sweep's worker loads the samplers of :func:`load_mechanism` (JSON settings): the
+    checkpoint's absolute path (the same on every node: a shared install or filesystem), the
+    other arguments, and its weights' SHA-256, so that a checkpoint rewritten in place is
+    loaded again rather than served from a worker's cache."""
+    return {"checkpoint": str(Path(directory).resolve()), "mechanism": mechanism,
+            "candidates": candidates, "temperature": temperature, "use_scorers": use_scorers,
+            "sha256": checkpoint.read_meta(directory)["weights_sha256"]}
+
+
+@functools.lru_cache(maxsize=16)
+def _cached_samplers(checkpoint_dir: str, mechanism: str, candidates: int, temperature: float,
+                     use_scorers: bool, sha256: str) -> dict:
+    found = checkpoint.read_meta(checkpoint_dir)["weights_sha256"]
+    if found != sha256:
+        raise CheckpointError(f"{checkpoint_dir} holds other weights ({found[:12]}) than the "
+                              f"sweep was given ({sha256[:12]}): is it the same path on every "
+                              f"node?")
+    return load_mechanism(checkpoint_dir, mechanism, candidates, temperature, use_scorers)[1]
+
+
+def samplers_of(source: dict) -> dict:
+    """The samplers a :func:`sampler_source` names, loaded once per process (a sweep's worker
+    keeps them for every task after its first)."""
+    return _cached_samplers(source["checkpoint"], source["mechanism"], source["candidates"],
+                            source["temperature"], source["use_scorers"], source["sha256"])
 
 
 def trained_objects(meta: dict) -> dict[str, frozenset[str]]:
@@ -398,6 +433,7 @@ def main(argv: list[str] | None = None) -> int:
                         "rounds (0: none)")
     p.add_argument("--refine-solutions", type=int, default=8,
                    help="solutions per instance the refinement round collects")
+    sweep.add_sweep_arguments(p)
     args = p.parse_args(argv)
     try:  # bad settings (no seeds, no attempts, ...) are refused with a message, not a traceback
         sp = selfplay.SelfPlayConfig(
@@ -425,10 +461,12 @@ def main(argv: list[str] | None = None) -> int:
                           eval_seeds=args.eval_seeds, select_steps=args.select_steps,
                           refine=refine)
         out = args.out or default_checkpoint(args.mechanism)
-        if args.scorers_for is not None:
-            add_scorers(args.mechanism, args.scorers_for, out, cfg, data_dir=args.data)
-        else:
-            train_mechanism(args.mechanism, out, cfg, data_dir=args.data)
+        with sweep.runner_from_args(args) as runner:
+            if args.scorers_for is not None:
+                add_scorers(args.mechanism, args.scorers_for, out, cfg, data_dir=args.data,
+                            runner=runner)
+            else:
+                train_mechanism(args.mechanism, out, cfg, data_dir=args.data, runner=runner)
     except MjxTampError as exc:
         print(f"learn: error: {exc}", file=sys.stderr)
         return 2

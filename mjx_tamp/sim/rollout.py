@@ -522,6 +522,23 @@ class _NativeModel:
 
 _NATIVE: dict = {}
 
+THREADS_ENV = "MJX_TAMP_THREADS"
+
+
+def native_threads() -> int:
+    """Threads of a native rollout: ``$MJX_TAMP_THREADS`` when set (a sweep's worker sets 1,
+    so that N workers on N cores do not each start one thread per core), else one per core."""
+    v = os.environ.get(THREADS_ENV)
+    if v is None or not v.strip():
+        return os.cpu_count() or 1
+    try:
+        n = int(v)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ConfigError(f"{THREADS_ENV} must be a positive integer, got {v!r}")
+    return n
+
 
 def _native_model(scene: Scene, nthread: int, settings: SimSettings) -> _NativeModel:
     key = (id(scene), nthread, settings)
@@ -546,14 +563,14 @@ def _native_model(scene: Scene, nthread: int, settings: SimSettings) -> _NativeM
 def physics_model(scene: Scene, settings: SimSettings = SimSettings()) -> mujoco.MjModel:
     """The native model the rollouts simulate (the scene's with ``settings`` applied): what a
     sequential replay must step to reproduce them."""
-    return _native_model(scene, os.cpu_count() or 1, settings).model
+    return _native_model(scene, native_threads(), settings).model
 
 
 def native_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), chunk: int = 64,
                    progress: bool | None = None, nthread: int | None = None,
                    piece_s: float | None = None, settings: SimSettings = SimSettings()
                    ) -> RolloutResult:
-    """The native backend: ``mujoco.rollout`` on ``nthread`` threads (default: one per core).
+    """The native backend: ``mujoco.rollout`` on ``nthread`` threads (:func:`native_threads`).
 
     The first piece covers the longest motion of the chunk; samples still moving then go on in
     pieces of ``piece_s`` until they rest, fail or time out. With ``piece_s=None`` (the default)
@@ -563,7 +580,7 @@ def native_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), 
     reproducible step for step by a sequential replay (:mod:`mjx_tamp.sim.replay`).
     """
     t_start = time.perf_counter()
-    nthread = nthread or os.cpu_count() or 1
+    nthread = nthread or native_threads()
     nm = _native_model(scene, nthread, settings)
     m = nm.model
     dt = float(m.opt.timestep)
