@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 import envs
+from envs.objects import body_name, is_object_file
 from learn import sweep
 from learn.features import FeatureSpec, slot_name
 from learn.induction import macro_from_json, macro_to_json
@@ -123,6 +124,14 @@ def instances(mechanism: str, config: SelfPlayConfig) -> list[tuple[str, int]]:
                       else config.seeds)]
 
 
+def instance_label(obj: str) -> str:
+    """An instance file's name for object ``obj``: a model's name as it is, an object file
+    (a user's mesh or description) by its stem, as a body name (``my-tool.stl`` ->
+    ``my_tool``)."""
+    return body_name(Path(obj).stem) if is_object_file(obj) and obj not in envs.objects.LIBRARY \
+        else obj
+
+
 def collect(mechanism: str, macro: Macro, demo_roles: dict[str, str], out: str | Path,
             config: SelfPlayConfig = SelfPlayConfig(), spec: FeatureSpec = FeatureSpec(),
             progress=None, samplers: dict | None = None, samplers_from: str | None = None,
@@ -145,7 +154,8 @@ def collect(mechanism: str, macro: Macro, demo_roles: dict[str, str], out: str |
     out.mkdir(parents=True, exist_ok=True)
     _claim(out, manifest(mechanism, macro, config, spec,
                          samplers_from if samplers is not None else None))
-    files = [out / f"{obj}_s{seed}.npz" for obj, seed in instances(mechanism, config)]
+    files = [out / f"{instance_label(obj)}_s{seed}.npz"
+             for obj, seed in instances(mechanism, config)]
     shared = {"mechanism": mechanism, "macro": macro_to_json(macro), "demo_roles": demo_roles,
               "config": sweep.to_json(config), "spec": spec.to_dict(),
               "samplers": source if samplers is not None else None}

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 import envs
-from envs.objects import make_object
+from envs.objects import make_object, resolve_object
 from learn import checkpoint, evaluate, mdn, scorer, selfplay, sweep
 from learn.features import FeatureSpec, context_dim, param_dim, shape_features
 from learn.induction import induce, macro_from_json, macro_to_json
@@ -392,8 +392,8 @@ def trained_shapes(meta: dict, spec: FeatureSpec = FeatureSpec()) -> dict[str, n
             if name in procedural:
                 seeds = r.get("procedural_seeds") or r.get("seeds") or ()
                 rows += [shape_features(make_object(name, int(s)), spec) for s in seeds]
-            else:
-                rows.append(shape_features(make_object(name), spec))
+            else:  # a model of the library, or a user's object file
+                rows.append(shape_features(resolve_object(name)[1] or make_object(name), spec))
     return {f"?{roles[role]}": np.unique(np.stack(rows), axis=0)} if rows else {}
 
 
@@ -409,8 +409,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="self-play dataset directory (default out/selfplay/MECHANISM)")
     p.add_argument("--seeds", type=int, default=12, help="training seeds per object")
     p.add_argument("--objects", nargs="*", default=None,
-                   help="training objects (default: all that are evaluated on; the edge's "
-                        "procedural random_flat only when named)")
+                   help="training objects: names of the environment's variants or procedural "
+                        "families (e.g. hook_tool), or object files (meshes, descriptions; "
+                        "docs/objects.md); default: all that are evaluated on, families only "
+                        "when named")
     p.add_argument("--procedural-seeds", type=int, default=None,
                    help="seeds per procedural object (each seed a new shape; default --seeds)")
     p.add_argument("--particles", type=int, default=32)

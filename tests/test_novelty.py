@@ -77,3 +77,18 @@ def test_shapes_recorded_in_a_checkpoint_win_over_its_names():
 def test_a_thin_box_far_from_training_is_unfamiliar(hook_pull):
     plate = shape_features(Shape("tray", (box((0.2, 0.15, 0.004)),), mass=0.5))
     assert novelty(plate, hook_pull.trained_shapes[0]) > FAMILIAR
+
+
+def test_a_checkpoint_trained_on_an_object_file_knows_its_shape():
+    """Self-play on a user's mesh: its instance files go by the mesh's stem, and the shapes a
+    checkpoint records are the mesh's."""
+    from envs.objects import resolve_object
+    from learn.selfplay import instance_label
+
+    path = "examples/objects/t_hook.stl"
+    assert instance_label(path) == "t_hook" and instance_label("l_stick") == "l_stick"
+    meta = {"mechanism": "hook", "demo_roles": {"tool": "l_stick"},
+            "selfplay": {"objects": ["l_stick", path], "seeds": [100]}}
+    rows = trained_shapes(meta)["?l_stick"]
+    mesh = shape_features(resolve_object(path)[1])
+    assert any(np.allclose(r, mesh) for r in rows) and len(rows) == 2
