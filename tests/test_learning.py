@@ -244,9 +244,14 @@ def test_a_checkpoint_says_which_objects_its_samplers_saw():
     meta = json.loads((default_checkpoint("hook") / "meta.json").read_text())
     assert trained_objects(meta) == {"?l_stick": {"l_stick"}, "?table": {"table"}}
     # named no objects: all of the environment's; the support is the scene's own
+    meta = json.loads((default_checkpoint("edge") / "meta.json").read_text())
+    assert trained_objects(meta) == {"?plate": {"plate", "calculator", "caliper", "document"},
+                                     "?table": {"table"}}
+    # the named objects and a procedural family, one shape per seed
     meta = json.loads((default_checkpoint("center_of_mass") / "meta.json").read_text())
-    assert trained_objects(meta) == {"?plate": {"plate", "calculator", "document"},
-                                     "?block": {"block"}}
+    assert trained_objects(meta) == {"?plate": {"plate", "calculator", "document",
+                                                "flat_object"}, "?block": {"block"}}
+    assert len(meta["trained_shapes"]["?plate"]) == 3 + len(meta["selfplay"]["procedural_seeds"])
     assert trained_objects({"mechanism": "hook"}) == {}  # a meta that does not say
     _, samplers = load_mechanism(default_checkpoint("hook"), "hook")
     pull = samplers["learned:hook/1"][SlotKind.CONTACT]
