@@ -108,7 +108,7 @@ def test_every_other_variant_compiles_for_mjx_and_rests(env, variant):
     trajectories (a long MJX compile each) are compared by the slow test below."""
     p = envs.make(env, variant, 0)
     mx = mjx_model(p.scene, SimSettings())
-    assert mx.ngeom == p.scene.model.ngeom
+    assert mx.ngeom == p.scene.collision_model().model.ngeom
     model = _spec(p.scene, SimSettings()).compile()
     d = mujoco.MjData(model)
     d.qpos[:] = p.state.qpos

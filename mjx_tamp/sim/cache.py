@@ -64,14 +64,23 @@ def enable_compilation_cache() -> Path | None:
     return path
 
 
+WRITE_MJX_VAR = "MJX_TAMP_CACHE_MJX"
+"""Set to 1 to let :func:`not_written` write MJX executables to the persistent cache anyway (to
+test whether a jaxlib still segfaults there; ``benchmarks/rollout_throughput.py --cache-test``)."""
+
+
 @contextlib.contextmanager
 def not_written():
     """Compiles inside are not written to the persistent cache (their compile time is below
     the raised minimum). Serialising MJX executables can segfault inside jaxlib 0.9.2
     (``executable.serialize()`` in ``put_executable_and_time``) when the cache is cold; the
-    rollout module keeps its compiled functions in memory for the process instead."""
+    rollout module keeps its compiled functions in memory for the process instead.
+    ``$MJX_TAMP_CACHE_MJX=1`` turns this off."""
     import jax
 
+    if os.environ.get(WRITE_MJX_VAR, "").strip() == "1":
+        yield
+        return
     old = jax.config.jax_persistent_cache_min_compile_time_secs
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1e9)
     try:
@@ -80,4 +89,5 @@ def not_written():
         jax.config.update("jax_persistent_cache_min_compile_time_secs", old)
 
 
-__all__ = ["ENV_VAR", "cache_dir", "enable_compilation_cache", "host_tag", "not_written"]
+__all__ = ["ENV_VAR", "WRITE_MJX_VAR", "cache_dir", "enable_compilation_cache", "host_tag",
+           "not_written"]

@@ -16,8 +16,9 @@ One interface, :func:`rollout`, three backend choices (a parameter, never a glob
   still moving after a piece go on in the next one. A copy of the scene's model with one contact
   sensor per body (the gripper's subtree against it, minimum distance) reports gripper collisions
   per step; the physics is the scene's.
-- ``auto``: native on a CPU-only machine, MJX when a GPU or TPU is present (one log line says which
-  and why).
+- ``auto``: the faster of the two at the call's batch size on this machine, by a cached
+  measurement (:mod:`mjx_tamp.sim.calibrate`); native on a CPU-only machine that has no MJX
+  measurement (one log line says which and why).
 
 Both backends apply the same checks at every step (non-finite state, an object outside the
 workspace, an object faster than physical speeds, the gripper penetrating a body it may not
@@ -43,7 +44,7 @@ from mjx_tamp.errors import ConfigError, ParameterError, check_choice
 from mjx_tamp.robot.control import Program, reference_ctrl
 from mjx_tamp.sim.cache import enable_compilation_cache, not_written
 from mjx_tamp.sim.operators import OperatorCall
-from mjx_tamp.sim.scene import Scene
+from mjx_tamp.sim.scene import MjxCollision, MjxCollisionOptions, Scene
 from mjx_tamp.sim.state import State
 from mjx_tamp.symbolic.abstraction import abstract, atoms_from_contacts
 from mjx_tamp.symbolic.atoms import Atom
@@ -128,19 +129,26 @@ class RolloutResult:
 
 
 @functools.partial(jax.tree_util.register_dataclass,
-                   data_fields=["obj_qpos", "obj_qvel", "lo", "hi", "geom_owner"],
-                   meta_fields=["n_static", "grip"])
+                   data_fields=["obj_qpos", "obj_qvel", "lo", "hi", "geom_owner", "obj_body",
+                                "table_lo", "table_hi"],
+                   meta_fields=["n_static", "grip", "plane"])
 @dataclasses.dataclass(frozen=True)
 class _Consts:
-    """Per-scene arrays the checks need: object qpos/qvel addresses, workspace box, geom owners."""
+    """Per-scene arrays the checks need: object qpos/qvel addresses, workspace box, geom owners
+    (of the simulated model's geoms), object body ids, the table's footprint (x, y) and the
+    MJX collision model's table-top plane geom (-1: none)."""
 
     obj_qpos: np.ndarray  # (n_obj, 3) position addresses
     obj_qvel: np.ndarray  # (n_obj, 6) velocity addresses
     lo: np.ndarray  # (3,)
     hi: np.ndarray  # (3,)
     geom_owner: np.ndarray  # (ngeom,)
+    obj_body: np.ndarray  # (n_obj,)
+    table_lo: np.ndarray  # (2,)
+    table_hi: np.ndarray  # (2,)
     n_static: int
     grip: int
+    plane: int = -1
 
 
 def _consts(scene: Scene, limits: Limits) -> _Consts:
@@ -152,6 +160,9 @@ def _consts(scene: Scene, limits: Limits) -> _Consts:
         lo=np.array([t.x[0] - m, t.y[0] - m, limits.z_min]),
         hi=np.array([t.x[1] + m, t.y[1] + m, limits.z_max]),
         geom_owner=scene.geom_owner.astype(np.int32),
+        obj_body=scene.object_body_id.astype(np.int32),
+        table_lo=np.array([t.x[0], t.y[0]]),
+        table_hi=np.array([t.x[1], t.y[1]]),
         n_static=1 + len(scene.fixture_names),
         grip=len(scene.body_names) - 1,
     )
@@ -209,12 +220,23 @@ def _validate(scene: Scene, call: OperatorCall) -> None:
 # Backend choice
 
 
-def choose_backend(backend: str | Backend = "auto") -> tuple[Backend, str]:
-    """The backend to use and why. ``auto``: MJX when an accelerator is present, else native."""
+def choose_backend(backend: str | Backend = "auto", scene: Scene | None = None,
+                   batch: int | None = None) -> tuple[Backend, str]:
+    """The backend to use and why.
+
+    ``auto`` with a ``scene`` and ``batch``: by measurement (:mod:`mjx_tamp.sim.calibrate`: the
+    faster backend at this batch size on this machine for this scene's structure; a CPU-only
+    machine without a cached MJX measurement uses native and compiles nothing). Without them:
+    MJX when an accelerator is present, else native."""
     b = Backend(check_choice("rollout backend", getattr(backend, "value", backend),
                              [x.value for x in Backend]))
     if b is not Backend.AUTO:
         return b, "requested"
+    if scene is not None and batch is not None:
+        from mjx_tamp.sim import calibrate
+
+        name, why = calibrate.choose(scene, batch)
+        return Backend(name), why
 
     accel = [d for d in jax.devices() if d.platform not in ("cpu",)]
     if accel:
@@ -234,7 +256,7 @@ def rollout(scene: Scene, call: OperatorCall, backend: str | Backend = "auto",
     (None: when there are more than 4 chunks); ``batching``: MJX only, see :class:`Batching`.
     """
     _validate(scene, call)
-    b, why = choose_backend(backend)
+    b, why = choose_backend(backend, scene, call.batch)
     if getattr(backend, "value", backend) == "auto":
         _log.info("rollout backend: %s (%s)", b.value, why)
     if b is Backend.MJX:
@@ -275,11 +297,27 @@ def _mjx_sample(mx, d0, c: _Consts, limits: Limits, dt: float, qpos, qvel, prog:
         bad = (g0 ^ g1) & (other >= 0) & ~allowed[jnp.maximum(other, 0)]
         return jnp.any(bad & (d._impl.contact.dist < -limits.collision_depth))
 
+    def off_table(d):
+        """An object resting on the table-top plane with its centre of mass past the table's
+        edge: natively it tips off the box and falls (LEFT_WORKSPACE); the plane, unbounded,
+        would hold it up."""
+        if c.plane < 0:
+            return jnp.bool_(False)
+        g = d._impl.contact.geom
+        first = g[:, 0] == c.plane
+        other = jnp.where(first, g[:, 1], g[:, 0])
+        obj = jnp.clip(c.geom_owner[other] - c.n_static, 0, c.obj_body.shape[0] - 1)
+        com = d.xipos[c.obj_body[obj], :2]
+        past = jnp.any((com < c.table_lo) | (com > c.table_hi), -1)
+        touching = (first | (g[:, 1] == c.plane)) & (d._impl.contact.dist < 0)
+        return jnp.any(touching & past)
+
     def step(carry, _):
         d, i, reason = carry
         ctrl = reference_ctrl(prog, i.astype(jnp.float32) * dt, jnp)
         d = mjx.step(mx, d.replace(ctrl=ctrl.astype(d.ctrl.dtype)))
         code = _state_code(c, limits, d.qpos, d.qvel, jnp)
+        code = jnp.where((code == 0) & off_table(d), int(Reason.LEFT_WORKSPACE), code)
         code = jnp.where((code == 0) & collided(d), int(Reason.ARM_COLLISION), code)
         return (d, i + 1, jnp.where(reason == 0, code, reason)), None
 
@@ -343,8 +381,11 @@ def _mjx_fn(ndev: int, limits: Limits, dt: float, batching: Batching):
 def _consts_jax(c: _Consts) -> _Consts:
     import jax.numpy as jnp
 
-    return _Consts(jnp.asarray(c.obj_qpos), jnp.asarray(c.obj_qvel), jnp.asarray(c.lo, jnp.float32),
-                   jnp.asarray(c.hi, jnp.float32), jnp.asarray(c.geom_owner), c.n_static, c.grip)
+    f32 = jnp.float32
+    return _Consts(jnp.asarray(c.obj_qpos), jnp.asarray(c.obj_qvel), jnp.asarray(c.lo, f32),
+                   jnp.asarray(c.hi, f32), jnp.asarray(c.geom_owner), jnp.asarray(c.obj_body),
+                   jnp.asarray(c.table_lo, f32), jnp.asarray(c.table_hi, f32), c.n_static,
+                   c.grip, c.plane)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -360,16 +401,46 @@ class SimSettings:
     A cap of 4 dropped resting contacts (objects sank 6 mm and jittered), so the scene sets -1.
     ``max_geom_pairs``: per geom-type group, only this many nearest pairs are
     collided (-1: all). ``None`` leaves the scene's value.
+
+    ``mjx_collision``: the collision model MJX simulates, one of :data:`MJX_COLLISION`:
+    ``pairs`` (None, the default: the scene's MJX collision model, explicit contact pairs,
+    the table top a plane, capped contacts; :func:`mjx_tamp.sim.scene.mjx_collision`),
+    ``pairs_box`` (the same pairs with the table box), ``pairs_uncapped`` (no contact cap) or
+    ``native`` (the native scene's contype/conaffinity collisions). The native backend
+    always simulates the native scene.
     """
 
     max_contact_points: int | None = None
     max_geom_pairs: int | None = None
     iterations: int | None = None
     ls_iterations: int | None = None
+    mjx_collision: str | None = None
+
+    def __post_init__(self):
+        if self.mjx_collision is not None:
+            check_choice("MJX collision model", self.mjx_collision, list(MJX_COLLISION))
+
+    @property
+    def collision_model(self) -> str:
+        """The MJX collision model's name (``pairs`` when unset)."""
+        return self.mjx_collision or "pairs"
 
 
-def _spec(scene: Scene, settings: SimSettings) -> mujoco.MjSpec:
-    spec = mujoco.MjSpec.from_string(scene.xml)
+MJX_COLLISION: dict[str, MjxCollisionOptions | None] = {
+    "pairs": MjxCollisionOptions(),
+    "pairs_box": MjxCollisionOptions(table_plane=False),
+    "pairs_uncapped": MjxCollisionOptions(contact_cap=False),
+    "native": None,
+}
+"""The MJX collision models :class:`SimSettings` can name: options of
+:func:`~mjx_tamp.sim.scene.mjx_collision`, or None for the native scene's own collisions."""
+
+
+def _spec(scene: Scene, settings: SimSettings, collision: MjxCollision | None = None
+          ) -> mujoco.MjSpec:
+    """A spec of the scene's native model (or of its MJX ``collision`` model) with the solver
+    iterations of ``settings``."""
+    spec = mujoco.MjSpec.from_string(scene.xml if collision is None else collision.xml)
     if settings.iterations is not None:
         spec.option.iterations = settings.iterations
     if settings.ls_iterations is not None:
@@ -382,17 +453,26 @@ _REPLICATED: dict = {}
 _MJX_MODELS: dict = {}
 
 
+def collision_of(scene: Scene, settings: SimSettings = SimSettings()) -> MjxCollision | None:
+    """The MJX collision model ``settings`` names for ``scene`` (None: the native scene's)."""
+    options = MJX_COLLISION[settings.collision_model]
+    return None if options is None else scene.collision_model(options)
+
+
 def mjx_model(scene: Scene, settings: SimSettings = SimSettings()):
-    """The scene's MJX model with ``settings`` applied (cached per scene and settings)."""
+    """The scene's MJX model (its MJX collision model, :func:`collision_of`) with ``settings``
+    applied (cached per scene and settings)."""
     from mujoco import mjx
 
     key = (id(scene), settings)
     if key in _MJX_MODELS:
         return _MJX_MODELS[key][1]
-    if settings == SimSettings(None, None, None, None):
-        mx = scene.mjx_model
+    mc = collision_of(scene, settings)
+    if dataclasses.replace(settings, mjx_collision=None) == SimSettings():
+        mx = scene.mjx_model if settings.collision_model == "pairs" else mjx.put_model(
+            scene.model if mc is None else mc.model)
     else:
-        spec = _spec(scene, settings)
+        spec = _spec(scene, settings, mc)
         for name, value in (("max_contact_points", settings.max_contact_points),
                             ("max_geom_pairs", settings.max_geom_pairs)):
             if value is None:
@@ -417,8 +497,12 @@ def _replicated(scene: Scene, limits: Limits, ndev: int, settings: SimSettings):
     if key not in _REPLICATED:
         rep = NamedSharding(_mesh(ndev), P())
         mx = mjx_model(scene, settings)
+        c = _consts(scene, limits)
+        mc = collision_of(scene, settings)
+        if mc is not None:  # the checks read the MJX collision model's geoms
+            c = dataclasses.replace(c, geom_owner=mc.geom_owner, plane=mc.plane_geom)
         _REPLICATED[key] = (scene, jax.device_put(mx, rep), jax.device_put(mjx.make_data(mx), rep),
-                            jax.device_put(_consts_jax(_consts(scene, limits)), rep))
+                            jax.device_put(_consts_jax(c), rep))
     return _REPLICATED[key][1:]
 
 
@@ -431,7 +515,8 @@ def _compiled(scene: Scene, limits: Limits, chunk: int, n_wp: int, batching: Bat
     dt = float(scene.model.opt.timestep)
     key = (jax.tree_util.tree_structure(mx), limits, chunk, n_wp, ndev, dt, batching, scene.nq,
            scene.nv,
-           len(scene.object_names), len(scene.body_names), scene.fixture_names.__len__())
+           len(scene.object_names), len(scene.body_names), scene.fixture_names.__len__(),
+           settings.collision_model, int(mx.ngeom), int(mx.npair))
     if key in _COMPILED:
         return _COMPILED[key], 0.0
     mx, d0, c = _replicated(scene, limits, ndev, settings)
@@ -503,6 +588,9 @@ def mjx_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), chu
             bar.update(1)
     qpos, qvel, reason, settled, steps, geom, normal, dist = (np.concatenate(x) for x in
                                                               zip(*outs, strict=True))
+    mc = collision_of(scene, settings)
+    if mc is not None:  # the MJX collision model's geom ids -> the native scene's
+        geom = mc.geom_native[geom]
     atoms = [atoms_from_contacts(scene, geom[i], normal[i], dist[i], qpos[i]) for i in range(n)]
     return RolloutResult(State(qpos.astype(np.float64), qvel.astype(np.float64)),
                          reason.astype(np.int8), settled.astype(bool), steps.astype(np.int64),

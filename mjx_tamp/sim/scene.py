@@ -8,7 +8,11 @@ use) and integer ids for every name, so jitted code only ever sees arrays and in
 Collision filtering: every geom carries contype/conaffinity bits (see ``robot.panda``): the world
 (table, fixtures) collides with objects and the gripper; objects with the world, each other and the
 gripper; the arm links with nothing (unless ``arm_collides``). World-world and arm-anything pairs,
-which can never matter in a rollout, are thereby never tested, which is what MJX pays most for.
+which can never matter in a rollout, are thereby never tested.
+
+MJX simulates a variant of the scene built from the same MJCF, its *collision model*
+(:func:`mjx_collision`): the default collisions off, explicit contact pairs only where contact can
+happen, the table top a plane for the objects, contacts capped; the native model is untouched.
 """
 
 from __future__ import annotations
@@ -258,13 +262,22 @@ class Scene:
 
     @cached_property
     def mjx_model(self):
-        """The MJX model (built on first use: ``mjx.put_model`` costs a second or two)."""
+        """The MJX model of the scene's MJX collision model (:meth:`collision_model`; built on
+        first use: ``mjx.put_model`` costs a second or two)."""
         from mujoco import mjx
 
         try:
-            return mjx.put_model(self.model)
+            return mjx.put_model(self.collision_model().model)
         except NotImplementedError as exc:
             raise ModelError(f"MJX cannot simulate this scene: {exc}") from exc
+
+    def collision_model(self, options: MjxCollisionOptions | None = None) -> MjxCollision:
+        """The scene's MJX collision model (:func:`mjx_collision`), built once per options."""
+        options = options or MjxCollisionOptions()
+        built = self.__dict__.setdefault("_collision_models", {})
+        if options not in built:
+            built[options] = mjx_collision(self, options)
+        return built[options]
 
     def initial_qpos(self) -> np.ndarray:
         """(nq,): objects at their spec poses, arm at home, gripper open."""
@@ -328,3 +341,157 @@ def build_scene(spec: SceneSpec) -> Scene:
         right_finger_geom=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "right_finger_col"),
         tcp_site=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tcp"),
     )
+
+
+# ----------------------------------------------------------------------------------------------
+# The MJX collision model
+
+
+TABLE_TOP = "table_top"
+"""The name of the MJX collision model's table-top plane."""
+
+
+@dataclasses.dataclass(frozen=True)
+class MjxCollisionOptions:
+    """How :func:`mjx_collision` builds a scene's MJX collision model.
+
+    ``table_plane``: movable objects collide with a plane at the table's top face instead of the
+    table box (MJX collides a plane with a convex piece far more cheaply than two boxes); the
+    gripper keeps the box, since a finger may reach below the top past the table's edge.
+    ``contact_cap``: cap the contacts MJX keeps per contact-dimension group at the number that
+    can be touching at once (:func:`contact_cap`); ``False`` keeps every contact.
+    """
+
+    table_plane: bool = True
+    contact_cap: bool = True
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class MjxCollision:
+    """A scene's MJX collision model: the native model with its default contype/conaffinity
+    collisions turned off and explicit ``<contact><pair>`` elements where contact can happen.
+
+    MJX runs a collision function for every candidate geom pair of every step, touching or
+    not, and solves for every contact those emit; the native scene's bit filtering leaves it
+    every pair of two collidable bodies (the gripper against the table, every piece against
+    every other). The pairs here are only those of the rollouts' physics and checks: the
+    gripper (hand and finger pads) against every movable piece, the finger pads and the hand
+    against the fixtures, the finger pads against the table (the hand cannot reach the table
+    top without the pads going through it first), movable pieces against the table, the
+    fixtures and each other. Each pair carries the contact parameters MuJoCo would mix for the
+    two geoms (:func:`pair_params`), so a contact is the native one.
+
+    ``geom_native`` (ngeom,) maps each geom of this model to the native scene's geom (the
+    table-top plane to the table), so contacts found by MJX translate to the native ids the
+    abstraction reads; ``geom_owner`` (ngeom,) is ``Scene.geom_owner`` through that map.
+    ``plane_geom``: the table-top plane's geom id, or -1.
+    """
+
+    model: mujoco.MjModel
+    xml: str
+    pairs: tuple[tuple[str, str], ...]
+    geom_native: np.ndarray
+    geom_owner: np.ndarray
+    plane_geom: int
+    options: MjxCollisionOptions
+
+
+def pair_params(m: mujoco.MjModel, g1: int, g2: int) -> dict:
+    """The contact parameters MuJoCo mixes for geoms ``g1``, ``g2`` of ``m`` when they collide
+    by their contype/conaffinity bits (``mj_contactParam``), as ``MjSpec.add_pair`` keywords:
+    the higher priority's values, else the larger condim and friction, solref and solimp mixed
+    by the geoms' solmix weights (solref's direct form: the smaller), the larger margin and
+    gap."""
+    eps = mujoco.mjMINVAL
+    p1, p2 = int(m.geom_priority[g1]), int(m.geom_priority[g2])
+    if p1 != p2:
+        g = g1 if p1 > p2 else g2
+        condim, fr = int(m.geom_condim[g]), m.geom_friction[g]
+        solref, solimp = m.geom_solref[g], m.geom_solimp[g]
+    else:
+        condim = max(int(m.geom_condim[g1]), int(m.geom_condim[g2]))
+        fr = np.maximum(m.geom_friction[g1], m.geom_friction[g2])
+        s1, s2 = float(m.geom_solmix[g1]), float(m.geom_solmix[g2])
+        if s1 < eps and s2 < eps:
+            mix = 0.5
+        elif s1 < eps:
+            mix = 0.0
+        elif s2 < eps:
+            mix = 1.0
+        else:
+            mix = s1 / (s1 + s2)
+        r1, r2 = m.geom_solref[g1], m.geom_solref[g2]
+        solref = (mix * r1 + (1 - mix) * r2 if r1[0] > 0 and r2[0] > 0
+                  else np.minimum(r1, r2))
+        solimp = mix * m.geom_solimp[g1] + (1 - mix) * m.geom_solimp[g2]
+    return {"condim": condim, "friction": [fr[0], fr[0], fr[1], fr[2], fr[2]],
+            "solref": [float(x) for x in solref], "solimp": [float(x) for x in solimp],
+            "margin": float(max(m.geom_margin[g1], m.geom_margin[g2])),
+            "gap": float(max(m.geom_gap[g1], m.geom_gap[g2]))}
+
+
+def contact_cap(n_movable: int, n_pads: int) -> int:
+    """Contacts MJX keeps per contact-dimension group: four (a face) for every movable piece,
+    which rests on one support, and four for every finger pad, which presses on one face.
+    MJX keeps the deepest, so what a cap drops are the pairs farthest apart."""
+    return 4 * (n_movable + n_pads)
+
+
+def mjx_collision(scene: Scene, options: MjxCollisionOptions = MjxCollisionOptions()
+                  ) -> MjxCollision:
+    """Builds the MJX collision model of ``scene`` (see :class:`MjxCollision`) from its MJCF:
+    the same bodies, inertias, joints, actuators and solver options; only what collides with
+    what, and how many contacts MJX keeps, differ."""
+    m = scene.model
+    spec = mujoco.MjSpec.from_string(scene.xml)
+    gid = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g): g for g in range(m.ngeom)}
+    n_static = 1 + len(scene.fixture_names)
+    grip = len(scene.body_names) - 1
+    pads = ("left_finger_col", "right_finger_col")
+    owner = scene.geom_owner
+    coll = [g for g in range(m.ngeom) if m.geom_contype[g] or m.geom_conaffinity[g]]
+    movable = [g for g in coll if n_static <= owner[g] < grip]
+    fixture = [g for g in coll if 1 <= owner[g] < n_static]
+    table = gid["table"]
+    pad_ids = [gid[n] for n in pads]
+    hand = [g for g in coll if owner[g] == grip and g not in pad_ids]
+    links = [g for g in coll if owner[g] < 0] if scene.spec.arm_collides else []
+    use_plane = options.table_plane
+    pairs: list[tuple[int, int, int]] = []  # (geom1, geom2, native geom standing for geom2)
+    for g in movable:
+        pairs += [(p, g, g) for p in pad_ids + hand]
+        pairs.append((g, -1, table) if use_plane else (g, table, table))
+        pairs += [(g, f, f) for f in fixture]
+        pairs += [(g, h, h) for h in movable if h > g and owner[h] != owner[g]]
+    pairs += [(p, table, table) for p in pad_ids]
+    pairs += [(p, f, f) for p in pad_ids + hand for f in fixture]
+    pairs += [(k, w, w) for k in links for w in [table, *fixture, *movable]]
+    for geom in spec.geoms:
+        geom.contype = 0
+        geom.conaffinity = 0
+    if use_plane:
+        t = scene.spec.table
+        spec.worldbody.add_geom(
+            name=TABLE_TOP, type=mujoco.mjtGeom.mjGEOM_PLANE,
+            size=[(t.x[1] - t.x[0]) / 2, (t.y[1] - t.y[0]) / 2, 0.01],
+            pos=[(t.x[1] + t.x[0]) / 2, (t.y[1] + t.y[0]) / 2, 0.0], contype=0,
+            conaffinity=0, group=3, rgba=[0, 0, 0, 0],
+            friction=list(m.geom_friction[table]))
+    names = []
+    for g1, g2, stand_in in pairs:
+        n1 = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g1)
+        n2 = TABLE_TOP if g2 < 0 else mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g2)
+        spec.add_pair(geomname1=n1, geomname2=n2, **pair_params(m, g1, stand_in))
+        names.append((n1, n2))
+    if options.contact_cap:
+        cap = contact_cap(len(movable), len(pad_ids))
+        for n in spec.numerics:
+            if n.name == "max_contact_points":
+                n.data = [float(cap)]
+    model = spec.compile()
+    native = np.array([gid.get(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g), table)
+                       for g in range(model.ngeom)], np.int32)
+    plane = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, TABLE_TOP) if use_plane else -1
+    return MjxCollision(model=model, xml=spec.to_xml(), pairs=tuple(names),
+                        geom_native=native, geom_owner=owner[native].astype(np.int32),
+                        plane_geom=int(plane), options=options)
