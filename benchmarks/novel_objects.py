@@ -106,9 +106,8 @@ def _ratio(generic: list[dict], learned: list[dict], field: str) -> dict:
     g = [{"samples": r[field], "success": True} for r in generic]
     lr = [{"samples": r[field], "success": r["solved"]} for r in learned]
     med_g = float(np.median([r[field] for r in generic]))
-    solved = [r[field] for r in learned if r["solved"]]
     med_l = float(np.median([r[field] if r["solved"] else np.inf for r in learned]))
-    return {"generic_median": med_g, "learned_median": med_l if solved else None,
+    return {"generic_median": med_g, "learned_median": med_l if np.isfinite(med_l) else None,
             "ratio": None if not np.isfinite(med_l) or med_l == 0 else round(med_g / med_l, 2),
             "interval_90": ratio_interval(g, lr)}
 

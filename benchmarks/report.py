@@ -451,8 +451,8 @@ def profile_tables(found: list[dict], bench: str) -> tuple[list, dict]:
 
 def novel_tables(found: list[dict], bench: str) -> tuple[list, dict]:
     """Per task, checkpoint and settings, the learned runs against the generic runs of the same
-    instances and search settings (:func:`novel_objects.table`): a variant that changed only
-    the checkpoint is compared with the main line's generic runs."""
+    instances and search settings (:func:`novel_objects.table`), those of the same variant
+    where it has them, else the main line's (a variant that changed only the checkpoint)."""
     def setting(r: dict) -> str:
         return search({**r, "checkpoint": None}, 8)
 
@@ -460,7 +460,8 @@ def novel_tables(found: list[dict], bench: str) -> tuple[list, dict]:
     learned: dict[tuple, dict] = {}
     for r in found:  # the latest row of each solve
         if r["sampler"] == "generic":
-            generic.setdefault((r["task"], setting(r)), {})[novel_objects.key(r)] = r
+            group = (r["task"], variant_of(r, bench), setting(r))
+            generic.setdefault(group, {})[novel_objects.key(r)] = r
         else:
             group = (r["task"], variant_of(r, bench), search(r, 8), setting(r))
             learned.setdefault(group, {})[novel_objects.key(r)] = r
@@ -468,7 +469,9 @@ def novel_tables(found: list[dict], bench: str) -> tuple[list, dict]:
                       "solved learned", "solved generic", "median samples L / G",
                       "x fewer samples [90%]", "median wall s L / G", "x faster [90%]"])
     for key in sorted(learned, key=lambda k: tuple(str(x) for x in k)):
-        runs = [*learned[key].values(), *generic.get((key[0], key[3]), {}).values()]
+        # the generic runs of the same run (variant), else the main line's
+        pool = generic.get((key[0], key[1], key[3])) or generic.get((key[0], None, key[3]), {})
+        runs = [*learned[key].values(), *pool.values()]
         for s in novel_objects.table(runs):
             cells = [key[0] + (f" ({key[1]})" if key[1] else ""), key[2], s["objects"],
                      s["instances"], s["learned_solved"], s["generic_solved"]]
