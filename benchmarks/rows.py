@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import warnings
 from pathlib import Path
 
 from learn import provenance
 from learn.provenance import machine, now  # re-exported: rows.machine(), rows.now()
+from learn.sweep import append_line
 
 RESULTS = Path(__file__).parent / "results"
 REPO = Path(__file__).resolve().parent.parent
@@ -45,17 +45,7 @@ def append(path: Path | str, row: dict) -> dict:
     row.setdefault("machine", machine())
     row.setdefault("date", now())
     row.setdefault("run_started", STARTED)
-    line = json.dumps(row) + "\n"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a+b") as f:
-        f.seek(0, os.SEEK_END)
-        if f.tell() > 0:
-            f.seek(-1, os.SEEK_END)
-            if f.read(1) != b"\n":
-                line = "\n" + line
-        f.write(line.encode())
-        f.flush()
-        os.fsync(f.fileno())
+    append_line(path, json.dumps(row) + "\n")
     return row
 
 

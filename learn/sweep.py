@@ -197,6 +197,14 @@ def _append(path: Path, record: dict) -> None:
         line = json.dumps(record) + "\n"
     except TypeError as exc:
         raise SweepError(f"{path}: row {record.get('key')} is not JSON ({exc})") from exc
+    append_line(path, line)
+
+
+def append_line(path: Path, line: str) -> None:
+    """Appends ``line`` (ending in a newline) to the file at ``path`` (created with its folder)
+    in one write, flushed and synced, so that an interrupted run leaves at most a truncated
+    last line; a truncated line already there is ended first, so it does not swallow this
+    one."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a+b") as f:
         f.seek(0, os.SEEK_END)
