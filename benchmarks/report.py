@@ -37,12 +37,13 @@ except ModuleNotFoundError:  # run as a file
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 BENCHES = ("planning", "learned_vs_generic", "composition", "rollout_throughput", "samplers",
-           "placement_decode", "solve_profile", "novel_objects")
+           "placement_decode", "solve_profile", "novel_objects", "scaling")
 TITLES = {"planning": "Planning", "learned_vs_generic": "Learned vs generic samplers",
           "composition": "Composition", "rollout_throughput": "Rollout throughput",
           "samplers": "Samplers, IK and BiRRT", "placement_decode": "Placement decoding",
           "solve_profile": "Where a solve's time goes",
-          "novel_objects": "Objects no training saw"}
+          "novel_objects": "Objects no training saw",
+          "scaling": "Sweeps on Ray workers"}
 BEGIN, END = "<!-- results-at-a-glance:begin -->", "<!-- results-at-a-glance:end -->"
 
 
@@ -505,10 +506,26 @@ def novel_tables(found: list[dict], bench: str) -> tuple[list, dict]:
     return [("Learned against generic on the held-out suite", t)], {}
 
 
+def scaling_tables(found: list[dict], bench: str) -> tuple[list, dict]:
+    """One table row per worker count of each run, in the order run."""
+    t = Table(bench, ["run started", "workers", "tasks", "solved", "wall s", "speedup",
+                      "median s a task", "Ray start-up s", "Ray s a task", "same rows",
+                      "load before / after"])
+    for r in found:
+        t.add(r, [(r.get("run_started") or "")[:16], r["workers"], r["tasks"], r.get("solved"),
+                  r["wall_s"], r.get("speedup"), r.get("per_task_s"), r.get("ray_startup_s"),
+                  r.get("ray_overhead_per_task_s"), r.get("same_rows_as_first"),
+                  f"{fmt(r.get('load_avg_1min_before'))} / {fmt(r.get('load_avg_1min_after'))}"])
+    t.intro = ("The same sweep on 1 and on 2 workers, side by side in one run; the load "
+               "average says what else the machine was running.\n")
+    return [("One sweep on 1 and 2 workers", t)], {}
+
+
 TABLES = {"planning": planning_tables, "learned_vs_generic": lvg_tables,
           "composition": composition_tables, "rollout_throughput": rollout_tables,
           "samplers": sampler_tables, "placement_decode": placement_tables,
-          "solve_profile": profile_tables, "novel_objects": novel_tables}
+          "solve_profile": profile_tables, "novel_objects": novel_tables,
+          "scaling": scaling_tables}
 
 
 # ------------------------------------------------------------------------------ at a glance
