@@ -15,6 +15,11 @@ and generic over learned for both with a paired bootstrap interval.
 
     python benchmarks/novel_objects.py --tasks center_of_mass --seeds 10
     python benchmarks/novel_objects.py --tasks hook hook_center_of_mass --seeds 3 --workers 2
+
+The solves run through :class:`learn.sweep.Runner` (docs/sweeps.md): here, one after another,
+by default, or on Ray workers with ``--workers N`` / ``--ray ADDRESS``; rows are appended as
+each solve finishes, in whatever order the workers finish them. A fresh worker's first solves
+pay its JAX compiles inside their time limit, so on workers give a time limit that allows it.
 """
 
 from __future__ import annotations
@@ -29,10 +34,11 @@ from pathlib import Path
 import numpy as np
 
 import envs
+from learn import sweep
 from learn.evaluate import planner_config, ratio_interval
 from learn.library import mechanism_macros
 from mjx_tamp.cli import add_batch_options
-from mjx_tamp.errors import ConfigError
+from mjx_tamp.errors import ConfigError, SweepError
 from mjx_tamp.solver import solve
 
 try:
@@ -94,6 +100,12 @@ def solve_one(task: str, obj: str, seed: int, sampler: str, settings: dict) -> d
             "skeleton": r.skeleton if r.success else None,
             "blocking_step": None if r.success else r.blocking_step(),
             **settings}
+
+
+def solve_task(settings: dict) -> dict:
+    """A sweep task (:class:`learn.sweep.Task`): :func:`solve_one` of the task's settings."""
+    s = dict(settings)
+    return solve_one(s.pop("task"), s.pop("obj"), s.pop("seed"), s.pop("sampler"), s)
 
 
 def key(row: dict) -> tuple:
@@ -167,7 +179,12 @@ def main(argv=None) -> int:
                    help="label the rows as an experiment (another checkpoint, other settings)")
     p.add_argument("--out", type=Path, default=LOG)
     p.add_argument("--report", action="store_true", help="run nothing: print the table")
+    sweep.add_sweep_arguments(p)
     args = p.parse_args(argv)
+    try:
+        runner = sweep.runner_from_args(args)
+    except SweepError as exc:
+        p.error(str(exc))
     for t in args.tasks:
         if t not in envs.ALL and t not in COMPOSITE_SUITE:
             p.error(f"unknown task {t!r}; allowed: {', '.join([*envs.ALL, *COMPOSITE_SUITE])}")
@@ -194,12 +211,27 @@ def main(argv=None) -> int:
                               *(sys.argv[1:] if argv is None else argv)])
         todo = [t for t in todo if t not in done]
         print(f"{len(todo)} solves to run ({len(done)} already in {args.out})", flush=True)
-        for task, f, s, smp in todo:
-            row = rows.append(args.out, {**solve_one(task, f, s, smp, settings),
-                                         "command": command})
-            done[key(row)] = row
-            print(f"  {task} {Path(f).stem} seed {s} {smp}: solved={row['solved']}, "
-                  f"{row['samples']} samples, {row['wall_s']:.0f} s", flush=True)
+        tasks = [sweep.Task("/".join(map(str, t)), {**settings, "task": t[0], "obj": t[1],
+                                                    "seed": t[2], "sampler": t[3]})
+                 for t in todo]
+        job = None if runner.embedded else rows.sweep_file(args.out, "novel_objects",
+                                                           solve_task, settings)
+        lost = []
+        with runner:
+            for result in runner.run(solve_task, tasks, out=job, settings=settings,
+                                     desc="novel objects", unit="solve"):
+                if result.get("failed"):
+                    lost.append(f"{result['key']}: {result['error']}")
+                    print(f"  {result['key']}: failed ({result['error']})", file=sys.stderr)
+                    continue
+                result.pop("key")
+                row = rows.append(args.out, {**result, "command": command})
+                done[key(row)] = row
+                print(f"  {row['task']} {row['object']} seed {row['seed']} {row['sampler']}: "
+                      f"solved={row['solved']}, {row['samples']} samples, "
+                      f"{row['wall_s']:.0f} s", flush=True)
+        if job is not None and not lost:
+            rows.sweep_done(job)
     print_table(table([r for r in done.values() if r["task"] in args.tasks]))
     return 0
 
