@@ -34,11 +34,13 @@ from pathlib import Path
 import numpy as np
 
 import envs
+from envs.objects import OBJECT_FILE_SUFFIXES
 from learn import sweep
 from learn.evaluate import planner_config, ratio_interval
 from learn.library import mechanism_macros
 from mjx_tamp.cli import add_batch_options
 from mjx_tamp.errors import ConfigError, SweepError
+from mjx_tamp.geometry.description import DESCRIPTION_SUFFIXES, read_description
 from mjx_tamp.solver import solve
 
 try:
@@ -49,7 +51,6 @@ except ModuleNotFoundError:  # run as a file: python benchmarks/novel_objects.py
 LOG = rows.RESULTS / "novel_objects.jsonl"
 SUITE = Path(__file__).parent / "objects"
 HELD_OUT_SEEDS = 2000  # self-play uses 100 and up, learned_vs_generic 1000 and up
-OBJECT_SUFFIXES = (".toml", ".json", ".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
 COMPOSITE_SUITE = {"hook_center_of_mass": "hook", "poke_slope_blocker": "poke",
                    "edge_lever": "edge"}
 """The mechanism whose held-out objects a composite task's varying role takes."""
@@ -60,17 +61,15 @@ def suite(task: str, root: Path = SUITE) -> list[Path]:
     """The held-out object files of ``task`` (sorted; a mesh a description names is not an
     object of its own unless it sits in the suite's folder)."""
     folder = root / COMPOSITE_SUITE.get(task, task)
-    files = sorted(f for f in folder.glob("*") if f.suffix.lower() in OBJECT_SUFFIXES)
-    described = {(folder / m).resolve() for f in files if f.suffix == ".toml"
-                 for m in _meshes_named(f)}
+    files = sorted(f for f in folder.glob("*") if f.suffix.lower() in OBJECT_FILE_SUFFIXES)
+    described = {(folder / m).resolve() for f in files
+                 if f.suffix.lower() in DESCRIPTION_SUFFIXES for m in _meshes_named(f)}
     return [f for f in files if f.resolve() not in described]
 
 
 def _meshes_named(description: Path) -> list[str]:
     """The mesh file a description builds on, if any."""
-    import tomllib
-
-    mesh = tomllib.loads(description.read_text()).get("mesh")
+    mesh = read_description(description).get("mesh")
     return [str(mesh)] if isinstance(mesh, str) else []
 
 
