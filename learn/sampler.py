@@ -32,7 +32,6 @@ cheap checks (:mod:`mjx_tamp.samplers.checks`):
 from __future__ import annotations
 
 import dataclasses
-import functools
 from collections.abc import Mapping, Sequence
 
 import jax
@@ -45,6 +44,7 @@ from learn.features import FeatureSpec
 from learn.novelty import FAMILIAR, novelty
 from mjx_tamp.errors import ConfigError, ParameterError
 from mjx_tamp.geometry import Pose, SurfaceCloud
+from mjx_tamp.persistent import persistent_jit
 from mjx_tamp.samplers import bodies, checks, contact, grasp, placement
 from mjx_tamp.samplers.base import SamplerKind, Samples, check_count, check_states, role_body
 from mjx_tamp.sim.scene import GRIPPER, Scene
@@ -64,7 +64,7 @@ DEFAULT_GRASP = grasp.GraspConfig()
 # ---------------------------------------------------------------------------------------------
 # decoding + checks, jitted per slot (one state at a time, mapped over the batch)
 
-@functools.partial(jax.jit, static_argnames=("config",))
+@persistent_jit(static_argnames=("config",))
 def _grasp_checks(tcp: Pose, surface: Array, self_points: Array, obj_pose: Pose,
                   obstacles: bodies.Boxes, config: grasp.GraspConfig) -> Samples:
     def one(tcp, obj_pose, obs):
@@ -92,7 +92,7 @@ def _onto_rest(world: Pose, rests: Array, com: Array, up: Array) -> Pose:
     return Pose(world.pos + world.apply(com) - turned.apply(com), turned.quat)
 
 
-@functools.partial(jax.jit, static_argnames=("normal_z", "tol", "snap"))
+@persistent_jit(static_argnames=("normal_z", "tol", "snap"))
 def _placement_checks(pose: Pose, held: SurfaceCloud, held_points: Array, support_planes: Array,
                       support_pose: Pose, obstacles: bodies.Boxes, rests: Array, com: Array,
                       normal_z: float, tol: float, snap: bool) -> Samples:
@@ -134,7 +134,7 @@ def _placement_checks(pose: Pose, held: SurfaceCloud, held_points: Array, suppor
     return Samples(params, ok)
 
 
-@functools.partial(jax.jit, static_argnames=("perp_tol", "tol", "obstacle_tol"))
+@persistent_jit(static_argnames=("perp_tol", "tol", "obstacle_tol"))
 def _contact_checks(pose: Pose, push: Array, tool_points: Array, target: SurfaceCloud,
                     target_pose: Pose, planes: Array, support_normal: Array,
                     obstacles: bodies.Boxes, perp_tol: float, tol: float, obstacle_tol: float

@@ -10,7 +10,6 @@ highest first (:meth:`mjx_tamp.actions.Proposer.propose`).
 from __future__ import annotations
 
 import dataclasses
-import functools
 from typing import Any, NamedTuple
 
 import flax.linen as nn
@@ -22,6 +21,7 @@ import optax
 from learn.training import Standardizer, TrainConfig, early_stopping, reach
 from mjx_tamp.batching import bucket_size, pad_rows
 from mjx_tamp.errors import ConfigError
+from mjx_tamp.persistent import persistent_jit
 
 MIN_EACH = 10
 """A scorer needs at least this many successes and as many failures."""
@@ -180,7 +180,7 @@ def score(fitted: FittedScorer, context: np.ndarray, params: np.ndarray) -> np.n
     return np.asarray(logits, np.float64)[:b]
 
 
-@functools.partial(jax.jit, static_argnames=("config",))
+@persistent_jit(static_argnames=("config",))
 def _score(config: ScorerConfig, params, norm: Standardizer, bound: float, x: jax.Array
            ) -> jax.Array:
     """Success logits of standardised-and-bounded rows ``x`` (B, C + P): one program per

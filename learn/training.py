@@ -8,7 +8,6 @@ epochs, returning the best parameters. Everything is deterministic from the seed
 from __future__ import annotations
 
 import dataclasses
-import functools
 from typing import Any, NamedTuple
 
 import jax
@@ -19,6 +18,7 @@ import optax
 from learn import mdn
 from mjx_tamp.batching import bucket_size, pad_rows
 from mjx_tamp.errors import ConfigError
+from mjx_tamp.persistent import persistent_jit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -182,7 +182,7 @@ def sample(fitted: Fitted, key: jax.Array, context: np.ndarray, temperature: flo
     return z[:b]
 
 
-@functools.partial(jax.jit, static_argnames=("config", "temperature"))
+@persistent_jit(static_argnames=("config", "temperature"))
 def _sample(config: mdn.MDNConfig, temperature: float, params, context_norm: Standardizer,
             param_norm: Standardizer, bound: float, key: jax.Array, context: jax.Array
             ) -> jax.Array:

@@ -9,13 +9,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 # cannot verify); it must be silenced before JAX loads XLA
 os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
-import jax  # noqa: E402
+from mjx_tamp.sim.cache import enable_compilation_cache  # noqa: E402
 
-from mjx_tamp.sim.cache import cache_dir  # noqa: E402
-
-# `make test` runs the MJX modules in a second process beside the rest, each with its own
-# directory: JAX writes cache entries in place, and the other process could read one half written
-if (_cache := cache_dir()) is not None:
-    _cache = _cache / os.environ.get("MJX_TAMP_TEST_CACHE_PART", "")
-    jax.config.update("jax_compilation_cache_dir", str(_cache))
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+# Under pytest-xdist each worker compiles into a directory of its own: JAX writes cache entries
+# in place, and a worker could read one that another is still writing. The traced programs
+# (mjx_tamp.persistent) are written whole, then renamed, and shared.
+enable_compilation_cache(part=os.environ.get("PYTEST_XDIST_WORKER", ""))

@@ -67,7 +67,9 @@ def test_contexts_beyond_the_training_data_are_held_not_extrapolated():
     f = fit(c2, p, mdn.MDNConfig(2, 2, components=2, hidden=(16,)),
             TrainConfig(epochs=3, batch_size=64, patience=3, seed=0))
     norm, bound = f.context_norm, np.sqrt(f.metrics["n_train"] - 1)
-    np.testing.assert_array_equal(np.asarray(context_z(f, c2)), np.asarray(norm.forward(c2)))
+    # unchanged within reach, to float32 rounding (the held path computes it in another order)
+    np.testing.assert_allclose(np.asarray(context_z(f, c2)), np.asarray(norm.forward(c2)),
+                               rtol=1e-6, atol=1e-6)
     key = jax.random.PRNGKey(3)
 
     def draw(x):

@@ -30,16 +30,6 @@ REST_MM = 2.0
 AGREE_MM = 3.0
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _no_cache_writes():
-    """These whole-second MJX scans stay out of the persistent compilation cache: in a full
-    suite run jaxlib 0.9.2 can segfault inside the cache while deserialising (warm cache) or
-    serialising (cold cache) one of them."""
-    from mjx_tamp.sim.cache import not_written
-
-    with not_written():
-        yield
-
 CASES = [(e, v) for e in envs.ALL for v in envs.variants(e)]
 FIRST = {e: envs.variants(e)[0] for e in envs.ALL}
 

@@ -18,7 +18,6 @@ serve every batch size.
 from __future__ import annotations
 
 import dataclasses
-import functools
 from typing import NamedTuple
 
 import jax
@@ -28,6 +27,7 @@ import numpy as np
 from mjx_tamp.batching import bucket_size, pad_rows
 from mjx_tamp.errors import ConfigError, ParameterError
 from mjx_tamp.geometry.pose import Pose, array_namespace, matrix_to_quat, quat_to_matrix
+from mjx_tamp.persistent import persistent_jit
 from mjx_tamp.robot import panda
 
 Array = jax.Array
@@ -190,7 +190,7 @@ def dls_refine(q0: Array, target_pos: Array, target_rot: Array, iterations: int,
     return jax.lax.fori_loop(0, iterations, step, jnp.asarray(q0, jnp.float32))
 
 
-@functools.partial(jax.jit, static_argnames=("config",))
+@persistent_jit(static_argnames=("config",))
 def _solve_chunk(key: Array, pos: Array, quat: Array, seed: Array, base_pos: Array,
                  iterations: Array, config: IKConfig) -> IKResult:
     """One chunk: pos (C, 3), quat (C, 4), seed (C, 7) -> IKResult with leading C.
@@ -258,7 +258,7 @@ def solve_ik(key: Array, target: Pose, q_seed: Array | np.ndarray | None = None,
     for a, b2 in zip(first, second, strict=True):
         a = np.array(a)  # a NumPy scatter: a jnp one compiles for every number of misses
         a[miss] = np.asarray(b2)
-        merged.append(jnp.asarray(a))
+        merged.append(jax.device_put(a))
     return IKResult(*merged)
 
 
@@ -282,6 +282,7 @@ def _solve_padded(key: Array, pos: np.ndarray, quat: np.ndarray, seed: np.ndarra
                      seed[s:s + config.chunk], base, iterations, shared)
         for i, s in enumerate(range(0, n, config.chunk))
     ]
-    # Joined and cut in NumPy: a jnp slice compiles anew for every batch size b.
-    return IKResult(*(jnp.asarray(np.concatenate([np.asarray(p) for p in x])[:b])
+    # Joined and cut in NumPy, put on the device without jnp: a jnp slice (or jnp.asarray's
+    # staging of a NumPy array) compiles anew for every batch size b.
+    return IKResult(*(jax.device_put(np.concatenate([np.asarray(p) for p in x])[:b])
                       for x in zip(*parts, strict=True)))

@@ -39,6 +39,7 @@ import numpy as np
 
 from mjx_tamp.errors import ConfigError, UnknownNameError
 from mjx_tamp.geometry import Pose, SurfaceCloud
+from mjx_tamp.persistent import persistent_jit
 from mjx_tamp.samplers import bodies, checks
 from mjx_tamp.samplers.base import SamplerKind, Samples, check_count, check_states, role_body
 from mjx_tamp.samplers.placement import (
@@ -68,7 +69,7 @@ PROBES = 4
 """at this many depths, evenly up to the probe depth."""
 
 
-@functools.partial(jax.jit, static_argnames=("n", "perp_tol", "tol", "obstacle_tol", "probe"))
+@persistent_jit(static_argnames=("n", "perp_tol", "tol", "obstacle_tol", "probe"))
 def sample_contacts(key: Array, tool: SurfaceCloud, tool_points: Array, target: SurfaceCloud,
                     target_pose: Pose, support_normal: Array, obstacles: bodies.Boxes, n: int,
                     perp_tol: float = PERP_TOL, tol: float = PENETRATION_TOL,

@@ -13,7 +13,6 @@ candidates are valid; the valid ones are distributed as by rejection).
 from __future__ import annotations
 
 import dataclasses
-import functools
 from collections.abc import Mapping
 
 import jax
@@ -21,6 +20,7 @@ import jax.numpy as jnp
 
 from mjx_tamp.errors import ConfigError, UnknownNameError
 from mjx_tamp.geometry import Pose, SurfaceCloud
+from mjx_tamp.persistent import persistent_jit
 from mjx_tamp.samplers import bodies, checks
 from mjx_tamp.samplers.base import (
     SamplerKind,
@@ -148,7 +148,7 @@ def align_candidates(key: Array, moved: SurfaceCloud, other: SurfaceCloud, other
     return SurfaceParams(op_n.inverse() @ world, world, p1, n1, p2, n2, n2w)
 
 
-@functools.partial(jax.jit, static_argnames=("n", "normal_z", "tol"))
+@persistent_jit(static_argnames=("n", "normal_z", "tol"))
 def sample_placements(key: Array, held: SurfaceCloud, held_points: Array, support: SurfaceCloud,
                       support_pose: Pose, obstacles: bodies.Boxes, n: int,
                       normal_z: float = PLACE_NORMAL_Z, tol: float = PENETRATION_TOL

@@ -12,7 +12,6 @@ than ``max_joint_step`` between consecutive waypoints.
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 import jax
 import jax.numpy as jnp
@@ -20,6 +19,7 @@ import numpy as np
 
 from mjx_tamp.errors import ConfigError, ParameterError
 from mjx_tamp.geometry import Pose, quat_to_matrix
+from mjx_tamp.persistent import persistent_jit
 from mjx_tamp.robot import ik, panda
 from mjx_tamp.robot.birrt import BiRRTConfig, MotionPlan, PlanStatus, plan_birrt
 from mjx_tamp.robot.collision import CollisionChecker
@@ -63,7 +63,7 @@ class PushTrajectory:
     pos_err: Array
 
 
-@functools.partial(jax.jit, static_argnames=("config",))
+@persistent_jit(static_argnames=("config",))
 def _follow(q0: Array, start: Array, rot: Array, direction: Array, distance: Array,
             base_pos: Array, config: PushConfig) -> tuple[PushTrajectory, Array]:
     k = config.waypoints

@@ -21,6 +21,7 @@ from pathlib import Path
 ENV_VAR = "MJX_TAMP_JAX_CACHE"
 _log = logging.getLogger(__name__)
 _enabled: Path | None = None
+_part = ""
 
 
 def cache_dir() -> Path | None:
@@ -47,10 +48,17 @@ def host_tag() -> str:
     return f"{platform.machine()}-{hashlib.sha1(flags.encode()).hexdigest()[:10]}"
 
 
-def enable_compilation_cache() -> Path | None:
-    """Points JAX's persistent compilation cache at :func:`cache_dir` (idempotent); returns it."""
-    global _enabled
+def enable_compilation_cache(part: str | None = None) -> Path | None:
+    """Points JAX's persistent compilation cache at :func:`cache_dir` (idempotent); returns the
+    directory. ``part`` (kept for later calls): a subdirectory of it, for a process that must
+    not share executables with others writing at the same time (a pytest-xdist worker: JAX
+    writes its entries in place, and another process could read one half written)."""
+    global _enabled, _part
+    if part is not None:
+        _part = part
     path = cache_dir()
+    if path is not None and _part:
+        path = path / _part
     if path is None or _enabled == path:
         return _enabled if path is not None else None
     import jax
@@ -65,20 +73,19 @@ def enable_compilation_cache() -> Path | None:
 
 
 WRITE_MJX_VAR = "MJX_TAMP_CACHE_MJX"
-"""Set to 1 to let :func:`not_written` write MJX executables to the persistent cache anyway (to
-test whether a jaxlib still segfaults there; ``benchmarks/rollout_throughput.py --cache-test``)."""
+"""Set to 0 to keep MJX executables out of the persistent cache (:func:`not_written`)."""
 
 
 @contextlib.contextmanager
 def not_written():
-    """Compiles inside are not written to the persistent cache (their compile time is below
-    the raised minimum). Serialising MJX executables can segfault inside jaxlib 0.9.2
-    (``executable.serialize()`` in ``put_executable_and_time``) when the cache is cold; the
-    rollout module keeps its compiled functions in memory for the process instead.
-    ``$MJX_TAMP_CACHE_MJX=1`` turns this off."""
+    """With ``$MJX_TAMP_CACHE_MJX=0``, compiles inside are not written to the persistent cache
+    (their compile time is below the raised minimum); otherwise nothing changes. Serialising
+    MJX executables segfaulted inside jaxlib 0.9.2 (``put_executable_and_time``) in long
+    cold-cache runs; jaxlib 0.10.2 writes and reloads them (``benchmarks/rollout_throughput.py
+    --cache-test``), and the switch is kept for a jaxlib that does not."""
     import jax
 
-    if os.environ.get(WRITE_MJX_VAR, "").strip() == "1":
+    if os.environ.get(WRITE_MJX_VAR, "").strip() != "0":
         yield
         return
     old = jax.config.jax_persistent_cache_min_compile_time_secs
