@@ -19,8 +19,10 @@ vectorised function over (B states, N candidates).
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import functools
+import hashlib
 from collections.abc import Mapping
 
 import jax
@@ -29,6 +31,7 @@ import numpy as np
 
 from mjx_tamp.errors import ConfigError, UnknownNameError
 from mjx_tamp.geometry import Pose, SurfaceCloud
+from mjx_tamp.persistent import persistent_jit
 from mjx_tamp.robot import ik, panda
 from mjx_tamp.samplers import bodies, checks
 from mjx_tamp.samplers.base import SamplerKind, Samples, check_count, check_states, role_body
@@ -123,7 +126,7 @@ def hand_rotation(closing: Array, angle: Array, flip: Array) -> Array:
     return jnp.stack([jnp.cross(y, z), y, z], -1)
 
 
-@functools.partial(jax.jit, static_argnames=("n", "config"))
+@persistent_jit(static_argnames=("n", "config"))
 def sample_grasps(key: Array, pairs: AntipodalPairs, self_points: Array, obj_pose: Pose,
                   obstacles: bodies.Boxes, n: int, config: GraspConfig = GraspConfig()
                   ) -> Samples:
@@ -158,7 +161,25 @@ def sample_grasps(key: Array, pairs: AntipodalPairs, self_points: Array, obj_pos
 def shape_pairs(scene: Scene, name: str, config: GraspConfig) -> tuple[AntipodalPairs, Array]:
     """(antipodal pairs, self-check points (SELF_POINTS, 3)) of body ``name``, cached per scene."""
     cloud = bodies.body_cloud(scene, name)
-    return antipodal_pairs(cloud, config), bodies.cloud_subset(cloud, SELF_POINTS)
+    return _pairs_of(cloud, config), bodies.cloud_subset(cloud, SELF_POINTS)
+
+
+_PAIRS: collections.OrderedDict = collections.OrderedDict()
+
+
+def _pairs_of(cloud: SurfaceCloud, config: GraspConfig) -> AntipodalPairs:
+    """:func:`antipodal_pairs`, kept per cloud content: a new scene of the same object (the
+    next seed of a sweep) reuses them instead of recomputing its all-pairs normal products."""
+    pts = np.ascontiguousarray(cloud.points, np.float32)
+    nrm = np.ascontiguousarray(cloud.normals, np.float32)
+    key = (hashlib.sha1(pts.tobytes() + nrm.tobytes()).hexdigest(), pts.shape, config)
+    if key in _PAIRS:
+        _PAIRS.move_to_end(key)
+        return _PAIRS[key]
+    pairs = _PAIRS[key] = antipodal_pairs(cloud, config)
+    if len(_PAIRS) > 64:
+        _PAIRS.popitem(last=False)
+    return pairs
 
 
 @dataclasses.dataclass(frozen=True)
