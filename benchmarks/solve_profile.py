@@ -16,6 +16,10 @@ machine. A table is printed at the end.
 
     python benchmarks/solve_profile.py --tasks center_of_mass,hook_center_of_mass --seeds 3
     python benchmarks/solve_profile.py --samplers learned --processes warm
+
+``--prime`` first solves each task's seeds once in an unmeasured process, so that the cold
+processes find every program and executable they need in the persistent caches: a user's second
+run of a command (the first run after installing or editing the code traces and compiles).
 """
 
 from __future__ import annotations
@@ -77,6 +81,14 @@ def cold(task: str, sampler: str, seed: int, settings: dict, out: Path) -> dict:
     return row_of(record, task, sampler, seed, "cold", wall, settings)
 
 
+def prime(task: str, sampler: str, seeds: list[int], settings: dict, out: Path) -> None:
+    """Solves the seeds once in a fresh process (one ``mjx-tamp solve --seeds``), unmeasured."""
+    cmd = [sys.executable, "-m", "mjx_tamp.cli", "solve", task, "--seeds",
+           f"{seeds[0]}-{seeds[-1]}", "--sampler", sampler, "--time-limit",
+           str(settings["time_limit_s"]), "--no-gif", "--out", str(out)]
+    subprocess.run(cmd, capture_output=True, text=True, check=False)
+
+
 def warm(task: str, sampler: str, seeds: list[int], settings: dict, tmp: Path) -> list[dict]:
     """The same solves one after another in this process, after a warm-up solve."""
     macros, samplers = mechanism_macros(task, sampler == "learned")
@@ -119,13 +131,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--processes", default="cold,warm")
     p.add_argument("--seeds", type=int, default=5, help="seeds 0 .. N-1")
     p.add_argument("--time-limit", type=float, default=300.0)
+    p.add_argument("--prime", action="store_true",
+                   help="fill the persistent caches with each task's seeds first, unmeasured")
     p.add_argument("--variant", default=None, help="names an experiment's rows")
     p.add_argument("--out", type=Path, default=OUT)
     args = p.parse_args(argv)
     tasks = [t for t in args.tasks.split(",") if t]
     for t in tasks:
         envs.get(t)
-    settings = {"time_limit_s": args.time_limit, "variant": args.variant,
+    settings = {"time_limit_s": args.time_limit, "variant": args.variant, "primed": args.prime,
                 "command": " ".join(["python benchmarks/solve_profile.py", *(argv or
                                                                              sys.argv[1:])])}
     seeds = list(range(args.seeds))
@@ -133,6 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for task in tasks:
             for sampler in args.samplers.split(","):
+                if args.prime:
+                    prime(task, sampler, seeds, settings, Path(tmp) / "prime")
                 if "cold" in args.processes:
                     for seed in seeds:
                         rows.append(log.append(args.out, cold(task, sampler, seed, settings,
