@@ -351,35 +351,41 @@ def rollout_tables(found: list[dict], bench: str) -> tuple[list, dict]:
         return r["backend"] + (f" ({model} collisions)" if model and r["backend"] == "mjx"
                                else "")
 
+    def jax_of(r: dict) -> str | None:  # rows of two jax versions are not one measurement
+        return (r.get("machine") or {}).get("jax")
+
     picked = latest_per(found, lambda r: (r["env"], backend(r), r["batch"],
-                                          r.get("mjx_chunk"), variant_of(r, bench)))
+                                          r.get("mjx_chunk"), variant_of(r, bench), jax_of(r)))
     batches = sorted({r["batch"] for r in picked})
     groups: dict[tuple, list[dict]] = {}  # a table row per environment, backend and run
     for r in picked:
-        groups.setdefault((variant_of(r, bench) or "", r["env"], backend(r), run_of(r)),
-                          []).append(r)
-    t = Table(bench, ["env", "backend", *[f"rollouts/s, batch {b}" for b in batches],
+        groups.setdefault((variant_of(r, bench) or "", r["env"], backend(r), jax_of(r) or "",
+                           run_of(r)), []).append(r)
+    t = Table(bench, ["env", "backend", "jax", *[f"rollouts/s, batch {b}" for b in batches],
                       "steps/s, largest batch", "compile s, cold / warm", "peak RSS MB"])
-    for (_, env, name, _), rs in sorted(groups.items()):
+    for (_, env, name, jax_v, _), rs in sorted(groups.items()):
         by = {r["batch"]: r for r in rs}
         big = by[max(by)]
         comp = big.get("compile_s")
         comp = (f"{fmt(comp.get('cold'))} / {fmt(comp.get('warm'))}" if isinstance(comp, dict)
                 else "-")
-        t.add(big, [env, name, *[(by[b]["rollouts_per_s"] if b in by else None)
+        t.add(big, [env, name, jax_v or None, *[(by[b]["rollouts_per_s"] if b in by else None)
                                  for b in batches],
                     big.get("steps_per_s"), comp, max(r.get("peak_rss_mb") or 0 for r in rs)],
               members=rs)
     tables = [("Rollouts per second per batch size", t)]
     if cache_rows:
-        c = Table(bench, ["env", "backend", "cache", "compile s", "process s"])
+        c = Table(bench, ["env", "backend", "jax", "cache", "compile s", "process s"])
         for r in latest_per(cache_rows, lambda r: (r["env"], backend(r), r["cache"],
-                                                   variant_of(r, bench))):
-            c.add(r, [r["env"], backend(r), r["cache"], r.get("compile_s"), r.get("process_s")])
+                                                   variant_of(r, bench), jax_of(r))):
+            c.add(r, [r["env"], backend(r), jax_of(r), r["cache"], r.get("compile_s"),
+                      r.get("process_s")])
         c.intro = ("A fresh process's MJX rollout compile, with the persistent cache empty "
                    "(cold) and filled by the process before (warm).\n")
         tables.append(("MJX compile in a fresh process", c))
-    figures = {"rollout_throughput.png": plots.rollout_throughput(picked)} if picked else {}
+    main_line = [r for r in picked if not variant_of(r, bench)]  # one run per line, no mixes
+    figures = ({"rollout_throughput.png": plots.rollout_throughput(main_line)} if main_line
+               else {})
     return tables, figures
 
 

@@ -2,7 +2,8 @@
 
 Two processes solve the same instance twice each, the first with an empty persistent
 compilation cache, the second with the cache the first left. Every executable the second
-process needs must come from the cache, the second solve of a process must compile nothing,
+process needs must come from the cache, its programs from the store of traced programs (few
+traces), the second solve of a process must compile nothing,
 and all four solves must find the same plan, sample for sample."""
 
 import json
@@ -24,6 +25,11 @@ MAX_EXECUTABLES = 64
 """Executables (lowered, then compiled or loaded from the cache) of a first solve: one per
 jitted function and batch bucket, 48 for this instance; an eager jnp op in host-side pose
 math, which compiles for every new shape, would push it past this."""
+MAX_TRACES = 250
+"""Functions a process with a warm cache traces in its first solve: the jitted functions' programs
+are loaded from the store (mjx_tamp.persistent), so what is traced is one small wrapper per
+loaded program and the eager ops left in host code (random keys, a few casts). Without the store
+a warm-cache process traced every function again: 1,673 traces in a learned hook solve."""
 
 
 def _run(cache: Path) -> list[dict]:
@@ -40,5 +46,6 @@ def test_a_warm_cache_compiles_nothing_and_plans_do_not_change(tmp_path):
     assert all(r["solved"] for r in (cold1, cold2, warm1, warm2))
     assert warm1["jax"]["fresh_compiles"] <= MAX_FRESH, warm1["jax"]
     assert warm1["jax"]["executables"] <= MAX_EXECUTABLES, warm1["jax"]
+    assert warm1["jax"]["traces"] <= MAX_TRACES, warm1["jax"]
     assert cold2["jax"]["executables"] == 0 and warm2["jax"]["executables"] == 0
     assert cold1["plan"] == cold2["plan"] == warm1["plan"] == warm2["plan"]
