@@ -16,7 +16,7 @@ tree structure, shapes and dtypes of the other arguments, the JAX, jaxlib, MuJoC
 versions, the backend, and a fingerprint of the project's source (every ``.py`` file of
 ``mjx_tamp``, ``envs`` and ``learn``): editing the code invalidates every stored program. Only
 module-level functions of their arguments belong here: a value the function closes over is not
-part of the key (pass it as an argument, or name it in ``key_extra``).
+part of the key (pass it as an argument instead).
 """
 
 from __future__ import annotations
@@ -100,11 +100,9 @@ class PersistentJit:
     """A jitted function whose lowered programs are stored on disk (see the module's text).
     Call it as the function; ``static_argnames`` are as for :func:`jax.jit`."""
 
-    def __init__(self, fun: Callable, static_argnames: Sequence[str] = (),
-                 key_extra: str = ""):
+    def __init__(self, fun: Callable, static_argnames: Sequence[str] = ()):
         self.fun = fun
         self.static_argnames = tuple(static_argnames)
-        self.key_extra = key_extra
         self._sig = inspect.signature(fun)
         self._calls: dict[tuple, tuple[Callable, Any]] = {}
         self._lock = threading.Lock()
@@ -136,7 +134,7 @@ class PersistentJit:
 
     def _digest(self, key: tuple) -> str:
         treedef, avals, static = key
-        text = repr((FORMAT, self._name(), self.key_extra, str(treedef), avals, static,
+        text = repr((FORMAT, self._name(), str(treedef), avals, static,
                      _versions(), source_fingerprint()))
         return hashlib.sha256(text.encode()).hexdigest()[:32]
 
@@ -189,14 +187,12 @@ def _write(path: Path, blob: dict) -> None:
         _log.debug("could not store %s (%s)", path, e)
 
 
-def persistent_jit(fun: Callable | None = None, *, static_argnames: Sequence[str] = (),
-                   key_extra: str = ""):
+def persistent_jit(fun: Callable | None = None, *, static_argnames: Sequence[str] = ()):
     """:func:`jax.jit` with the lowered program kept across processes (:class:`PersistentJit`);
     a decorator, with or without arguments."""
     if fun is None:
-        return functools.partial(persistent_jit, static_argnames=static_argnames,
-                                 key_extra=key_extra)
-    return PersistentJit(fun, static_argnames, key_extra)
+        return functools.partial(persistent_jit, static_argnames=static_argnames)
+    return PersistentJit(fun, static_argnames)
 
 
 __all__ = ["FORMAT", "PersistentJit", "persistent_jit", "source_fingerprint", "store_dir"]
