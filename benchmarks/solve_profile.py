@@ -71,11 +71,8 @@ def row_of(record: dict, task: str, sampler: str, seed: int, process: str, wall_
 
 def cold(task: str, sampler: str, seed: int, settings: dict, out: Path) -> dict:
     """The solve as a user runs it: a fresh ``mjx-tamp solve`` process."""
-    cmd = [sys.executable, "-m", "mjx_tamp.cli", "solve", task, "--seed", str(seed),
-           "--sampler", sampler, "--time-limit", str(settings["time_limit_s"]),
-           "--out", str(out)]
     t0 = time.perf_counter()
-    subprocess.run(cmd, capture_output=True, text=True, check=False)
+    _cli_solve(task, sampler, settings, out, "--seed", str(seed))
     wall = time.perf_counter() - t0
     record = json.loads((out / "plan.json").read_text())
     return row_of(record, task, sampler, seed, "cold", wall, settings)
@@ -83,9 +80,13 @@ def cold(task: str, sampler: str, seed: int, settings: dict, out: Path) -> dict:
 
 def prime(task: str, sampler: str, seeds: list[int], settings: dict, out: Path) -> None:
     """Solves the seeds once in a fresh process (one ``mjx-tamp solve --seeds``), unmeasured."""
-    cmd = [sys.executable, "-m", "mjx_tamp.cli", "solve", task, "--seeds",
-           f"{seeds[0]}-{seeds[-1]}", "--sampler", sampler, "--time-limit",
-           str(settings["time_limit_s"]), "--no-gif", "--out", str(out)]
+    _cli_solve(task, sampler, settings, out, "--seeds", f"{seeds[0]}-{seeds[-1]}", "--no-gif")
+
+
+def _cli_solve(task: str, sampler: str, settings: dict, out: Path, *args: str) -> None:
+    """``mjx-tamp solve TASK --sampler X --time-limit S --out OUT ARGS`` in a fresh process."""
+    cmd = [sys.executable, "-m", "mjx_tamp.cli", "solve", task, "--sampler", sampler,
+           "--time-limit", str(settings["time_limit_s"]), "--out", str(out), *args]
     subprocess.run(cmd, capture_output=True, text=True, check=False)
 
 
