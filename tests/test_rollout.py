@@ -17,7 +17,8 @@ from mjx_tamp.errors import ParameterError, UnknownNameError
 from mjx_tamp.robot import HOME, JOINT_LIMITS, forward_kinematics_np
 from mjx_tamp.robot.control import CLOSED, OPEN, Program, reference, reference_ctrl
 from mjx_tamp.sim import operators as ops
-from mjx_tamp.sim.rollout import Backend, Reason, choose_backend, rollout
+from mjx_tamp.sim.replay import execute
+from mjx_tamp.sim.rollout import Backend, Reason, choose_backend, native_rollout, rollout
 from mjx_tamp.sim.state import State
 from mjx_tamp.symbolic import hand_empty, holding, on
 
@@ -216,6 +217,34 @@ def test_nan_sample_fails_alone(hook, calls, runs, backend):
     assert r.reasons()[1] is Reason.NONFINITE and not r.ok[1]
     assert r.ok[0] and np.all(np.isfinite(r.state.qpos[0]))
     np.testing.assert_allclose(r.state.qpos[0], clean.state.qpos[0], atol=1e-6)
+
+
+def test_finished_samples_leave_the_rollout_and_the_rest_end_as_before(hook, calls):
+    """Rolled out in pieces, a sample that failed early leaves the batch; the others end as in
+    one piece over the whole horizon (the same outcome and steps; the warm start a piece starts
+    from is the solver's solution at its start state, not the step before's, so end states
+    agree to float tolerance, not bit for bit), and a sequential replay reproduces each
+    pieced sample bit for bit."""
+    sc = hook.scene
+    pos, yaw = tool_frame(hook, "l_stick")
+    q_low = ik(pos + [0.0, -0.15, -0.02], down(yaw))  # into the table: collides early
+    q_air = ik(pos + [0.0, -0.15, 0.20], down(yaw))
+    mixed = ops.move(sc, batch(hook.state, 3), np.stack([q_air, q_low, q_air])[:, None])
+    for call in (calls["push"], calls["grasp"], mixed):
+        one = native_rollout(sc, call, piece_s=None, progress=False)
+        pieced = native_rollout(sc, call, progress=False)
+        np.testing.assert_array_equal(pieced.reason, one.reason)
+        np.testing.assert_array_equal(pieced.settled, one.settled)
+        np.testing.assert_array_equal(pieced.steps, one.steps)
+        np.testing.assert_allclose(pieced.state.qpos, one.state.qpos, atol=1e-6)
+        for j in np.flatnonzero(pieced.ok):
+            end, _ = execute(sc, State(call.start.qpos[j], call.start.qvel[j]),
+                             call.program[j], call.timing.settle_max_s,
+                             n_steps=int(pieced.steps[j]))
+            np.testing.assert_array_equal(end.qpos, pieced.state.qpos[j])
+            np.testing.assert_array_equal(end.qvel, pieced.state.qvel[j])
+    assert pieced.reasons()[1] is Reason.ARM_COLLISION and pieced.ok[[0, 2]].all()
+    assert pieced.sim_steps < one.sim_steps
 
 
 def test_leaving_the_workspace_is_a_failure_reason(hook):

@@ -654,18 +654,53 @@ def physics_model(scene: Scene, settings: SimSettings = SimSettings()) -> mujoco
     return _native_model(scene, native_threads(), settings).model
 
 
+PIECE_S = 0.5
+"""A native rollout runs in pieces of this many simulated seconds (rounded to whole blocks),
+counted from the start of its program; a sample that has failed or settled leaves the batch at
+the end of the piece it finished in, instead of being simulated to the longest horizon of its
+chunk. The sequential replay (:mod:`mjx_tamp.sim.replay`) starts a new piece at the same steps."""
+
+
+def piece_steps(dt: float, piece_s: float | None = PIECE_S) -> int | None:
+    """Control steps of a rollout piece (a multiple of :data:`BLOCK_STEPS`), or None for one
+    piece over the whole horizon."""
+    if piece_s is None:
+        return None
+    return max(BLOCK_STEPS, int(round(piece_s / dt / BLOCK_STEPS)) * BLOCK_STEPS)
+
+
+def piece_warm_start(model: mujoco.MjModel, data: mujoco.MjData, qpos: np.ndarray,
+                     qvel: np.ndarray, ctrl: np.ndarray) -> np.ndarray:
+    """The constraint solver's warm start (nv,) for the step that starts a new piece at state
+    (``qpos``, ``qvel``) under ``ctrl``: the accelerations MuJoCo's forward dynamics finds there
+    from a zero warm start, which the step then refines with its own solver iterations.
+
+    ``mujoco.rollout`` returns states without the warm start the next step would have used,
+    and a zero one, with a few solver iterations, changes the trajectory (a pushed stick
+    spun up on contact onset). Defined from the state alone, the warm start is the same
+    whichever samples share the piece, so the sequential replay reproduces each sample
+    exactly. ``data`` is scratch space."""
+    data.qpos[:] = qpos
+    data.qvel[:] = qvel
+    data.ctrl[:] = ctrl
+    data.qacc_warmstart[:] = 0.0
+    mujoco.mj_forward(model, data)
+    return data.qacc.copy()
+
+
 def native_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), chunk: int = 64,
                    progress: bool | None = None, nthread: int | None = None,
-                   piece_s: float | None = None, settings: SimSettings = SimSettings()
+                   piece_s: float | None = PIECE_S, settings: SimSettings = SimSettings()
                    ) -> RolloutResult:
     """The native backend: ``mujoco.rollout`` on ``nthread`` threads (:func:`native_threads`).
 
-    The first piece covers the longest motion of the chunk; samples still moving then go on in
-    pieces of ``piece_s`` until they rest, fail or time out. With ``piece_s=None`` (the default)
-    the first piece spans the whole horizon (motion plus the longest settle): a new piece starts
-    MuJoCo's solver from a zero warm start, which with a few solver iterations changes the
-    trajectory, so one piece makes a sample's outcome independent of its chunk neighbours and
-    reproducible step for step by a sequential replay (:mod:`mjx_tamp.sim.replay`).
+    Samples run together in pieces of ``piece_s`` (:data:`PIECE_S`) until they rest, fail or
+    time out; those that finished leave the batch between pieces, and those that go on start
+    the next piece from the warm start of :func:`piece_warm_start`. ``piece_s=None``: one
+    piece over the whole horizon (motion plus the longest settle), every sample simulated to
+    the chunk's longest. Either way a sample's outcome is independent of its chunk neighbours
+    and reproduced step for step by a sequential replay with the same pieces
+    (:func:`mjx_tamp.sim.replay.execute`).
     """
     t_start = time.perf_counter()
     nthread = nthread or native_threads()
@@ -685,31 +720,29 @@ def native_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), 
     steps = np.zeros(n, np.int64)
     done = reason != 0
     nstate = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    piece = max(BLOCK_STEPS, int(round((piece_s or 0.25) / dt / BLOCK_STEPS)) * BLOCK_STEPS)
+    piece = piece_steps(dt, piece_s)
     sim_steps = 0
     n_chunks = -(-n // chunk)
     with _bar(n_chunks, progress, "native rollout") as bar:
         for k in range(n_chunks):
             ids = np.arange(k * chunk, min(n, (k + 1) * chunk))
-            first = True
             while True:
                 act = ids[~done[ids]]
                 if act.size == 0:
                     break
                 i0 = steps[act]  # all equal within a piece: samples start together
-                if first and piece_s is None:
-                    length = int(last[act].max() - i0.min())
-                    first = False
-                elif first:
-                    length = int(-(-int(end[act].max()) // BLOCK_STEPS) * BLOCK_STEPS)
-                    length = max(length, BLOCK_STEPS)
-                    first = False
-                else:
-                    length = piece
-                length = int(min(length, last[act].max() - i0.min()))
+                length = int(last[act].max() - i0.min())
+                if piece is not None:
+                    length = min(length, piece)
+                warm = None
+                if i0[0] > 0:
+                    scratch = nm.datas[0]
+                    warm = np.stack([piece_warm_start(m, scratch, qpos[j], qvel[j],
+                                                      reference_ctrl(prog[int(j)], i0[0] * dt))
+                                     for j in act])
                 sim_steps += length * act.size
                 _native_piece(scene, nm, c, limits, prog, act, i0, length, qpos, qvel, reason,
-                              settled, was_rest, steps, done, end, last, allowed, nstate)
+                              settled, was_rest, steps, done, end, last, allowed, nstate, warm)
             bar.update(1)
     reason = np.where((reason == 0) & ~settled, int(Reason.UNSETTLED), reason).astype(np.int8)
     atoms = abstract(scene, State(qpos, qvel))
@@ -718,8 +751,9 @@ def native_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), 
 
 
 def _native_piece(scene, nm, c, limits, prog, act, i0, length, qpos, qvel, reason, settled,
-                  was_rest, steps, done, end, last, allowed, nstate):
-    """Simulates samples ``act`` for ``length`` steps from step ``i0`` and updates the arrays."""
+                  was_rest, steps, done, end, last, allowed, nstate, warm):
+    """Simulates samples ``act`` for ``length`` steps from step ``i0`` (from the solver warm
+    starts ``warm`` (b, nv), None: zero) and updates the arrays."""
     m = nm.model
     nq, nv = scene.nq, scene.nv
     dt = float(m.opt.timestep)
@@ -730,7 +764,8 @@ def _native_piece(scene, nm, c, limits, prog, act, i0, length, qpos, qvel, reaso
     init[:, 1 + nq:1 + nq + nv] = qvel[act]
     times = i0[:, None] + np.arange(length)[None]  # (b, length) the step index of each control
     ctrl = np.stack([reference_ctrl(prog[int(j)], times[r] * dt) for r, j in enumerate(act)])
-    state, sens = nm.pool.rollout(m, list(nm.datas), init, ctrl, nstep=length)
+    state, sens = nm.pool.rollout(m, list(nm.datas), init, ctrl, nstep=length,
+                                  initial_warmstart=warm)
     tq = state[:, :, 1:1 + nq]
     tv = state[:, :, 1 + nq:1 + nq + nv]
     code = _state_code(c, limits, tq, tv, np)  # (b, length)
@@ -763,6 +798,7 @@ def _native_piece(scene, nm, c, limits, prog, act, i0, length, qpos, qvel, reaso
                 break
 
 
-__all__ = ["BLOCK_STEPS", "Backend", "Batching", "Limits", "SimSettings", "default_batching",
+__all__ = ["BLOCK_STEPS", "PIECE_S", "Backend", "Batching", "Limits", "SimSettings",
+           "default_batching", "piece_steps", "piece_warm_start",
            "mjx_model", "Reason", "RolloutResult", "choose_backend",
            "mjx_rollout", "native_rollout", "rollout"]
