@@ -30,6 +30,7 @@ from collections.abc import Callable, Mapping, Sequence
 import jax
 import numpy as np
 
+from mjx_tamp import keys
 from mjx_tamp.actions import Motion, Proposer, slot_of
 from mjx_tamp.errors import ConfigError, PlanningError, UnknownNameError
 from mjx_tamp.playback import stands_without_the_arm
@@ -403,6 +404,43 @@ def next_variant(tries: Sequence[Sequence[Sequence[OpStats]]], n_steps: int,
     return max(others, key=lambda i: (success_estimate(tries[i], n_steps), -i))
 
 
+def _depth(t: Sequence[OpStats]) -> int:
+    """Steps a try passed before the one it failed at."""
+    n = 0
+    for st in t:
+        if st.survived <= 0:
+            break
+        n += 1
+    return n
+
+
+def next_skeleton(tries: Sequence[Sequence[Sequence[OpStats]]], n_steps: Sequence[int],
+                  untrained: Sequence[int]) -> tuple[int, bool]:
+    """The found skeleton the next try takes, from each one's tries so far (``tries[i]``, in
+    the order made, each as for :func:`success_estimate`), its basis steps and its
+    :func:`untrained_steps`; and whether it is worth a try before more skeletons are found
+    (False: every found skeleton has been tried and keeps failing).
+
+    First a skeleton whose last try passed at least one step and got further than its earlier
+    tries: it failed for want of samples (the step it lost started from states the next try
+    draws anew), not for want of a mechanism. Then untried skeletons, then the rest. Within
+    each, the highest :func:`success_estimate` relative to an untried skeleton's of the same
+    length (a long composition is not ranked down for its length once tried), then the fewest
+    untrained steps, then the order found."""
+    def key(i: int):
+        t = tries[i]
+        if not t:
+            tier = 1
+        else:
+            d = [_depth(x) for x in t]
+            tier = 0 if d[-1] > 0 and d[-1] > max(d[:-1], default=0) else 2
+        ratio = success_estimate(t, n_steps[i]) * 2.0 ** n_steps[i]
+        return tier, -ratio, untrained[i], i
+
+    best = min(range(len(tries)), key=key)
+    return best, key(best)[0] < 2
+
+
 def _distinct(gen, init: frozenset[Atom], macros: Mapping[str, Macro],
               basis: Mapping[str, Schema]):
     """The skeletons of ``gen`` worth a continuous search, judged on their basis steps: steps
@@ -529,7 +567,7 @@ class _Try:
 
     def split(self) -> jax.Array:
         """A fresh key from the try's stream."""
-        self.key, sub = jax.random.split(self.key)
+        self.key, sub = keys.split(self.key)
         return sub
 
 
@@ -603,7 +641,7 @@ class Planner:
         if memo not in self._initial:
             atoms = abstract(self.scene, init)[0]
             near = [o for o in self.scene.object_names if reachable(o) in atoms]
-            key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed), 7919)
+            key = keys.seeded(self.config.seed, 7919)
             ok = self.proposer.graspable(key, init, near,
                                          self.samplers[GENERIC][SlotKind.GRASP])
             self._initial[memo] = atoms | {graspable(o) for o in ok}
@@ -623,16 +661,12 @@ class Planner:
         atoms0 = self.initial_atoms(init)
         ops, macro_map = ground_operators(self.scene, macros, self.basis, cfg.macro_parts)
         counter = SampleCounter()
-        key = jax.random.PRNGKey(cfg.seed)
+        key = keys.key(cfg.seed)
         tried: list[list[str]] = []
         try_skeleton: list[int] = []  # per try, the index of its skeleton among those found
         accounting: list[list[OpStats]] = []
         rolled = 0
         failure = Failure.NO_SKELETON
-        # A round searches the first max_skeletons skeletons found (shortest first), in the
-        # order given below; when all have failed the next round searches them again with
-        # fresh samples, and max_skeletons more, until the budget is spent (a fixed pool would
-        # keep a skeleton ranked past it out of reach for good).
         s0 = symbolic_state(atoms0)
         gen = _distinct(skeletons(s0, goal, ops, cfg.max_skeleton_length), s0, macro_map,
                         self.basis)
@@ -645,45 +679,53 @@ class Planner:
         found: list[list[list[GroundOp]]] = []
         variant_tries: list[list[list[list[OpStats]]]] = []
         last_variant: list[int | None] = []
-        # Each round tries the pool's skeletons by how many learned steps they leave to
-        # objects their samplers never saw in training (:func:`untrained_steps`), fewest first,
-        # then in the order found: skeletons whose learned samplers act on objects they never
-        # saw (a hook's pull with the poke's stick, a placement trained onto a block used on
-        # a slope) come after those whose samplers know their objects.
         untrained: list[int] = []
-        pool, j, order = cfg.max_skeletons, 0, []
-        while True:
-            if j >= len(order):
-                while len(found) < pool and (skel := next(gen, None)) is not None:
-                    found.append(sampler_variants(skel, by_steps, macro_map, self.basis,
-                                                  samplers=self.samplers, init=s0,
-                                                  scene=self.scene))
-                    variant_tries.append([[] for _ in found[-1]])
-                    last_variant.append(None)
-                    untrained.append(untrained_steps(found[-1][0], macro_map, self.basis,
-                                                     self.samplers, self.scene))
-                if not found:
-                    break
-                order = sorted(range(len(found)), key=lambda i: (untrained[i], i))
-                pool, j = len(found) + (cfg.max_skeletons if cfg.grow_skeletons else 0), 0
-            i = order[j]
+        n_steps: list[int] = []
+        skeleton_tries: list[list[list[OpStats]]] = []  # per skeleton, over its variants
+
+        def find(pool: int) -> None:
+            while len(found) < pool and (skel := next(gen, None)) is not None:
+                found.append(sampler_variants(skel, by_steps, macro_map, self.basis,
+                                              samplers=self.samplers, init=s0,
+                                              scene=self.scene))
+                variant_tries.append([[] for _ in found[-1]])
+                last_variant.append(None)
+                skeleton_tries.append([])
+                n_steps.append(len(_steps_of_all(found[-1][0], macro_map, self.basis)))
+                untrained.append(untrained_steps(found[-1][0], macro_map, self.basis,
+                                                 self.samplers, self.scene))
+
+        # Skeletons are found shortest first, max_skeletons at a time. Each try takes the
+        # skeleton of :func:`next_skeleton`: among untried ones, those with the fewest learned
+        # steps bound to objects their samplers never saw in training come first (a hook's pull
+        # with the poke's stick, a placement trained onto a block used on a slope). Once every
+        # skeleton found keeps failing, max_skeletons more are found (unless grow_skeletons is
+        # off) and tried before those are tried again: a fixed pool would keep a skeleton
+        # ranked past it out of reach for good.
+        find(cfg.max_skeletons)
+        while found:
+            i, worth = next_skeleton(skeleton_tries, n_steps, untrained)
+            if not worth and cfg.grow_skeletons:
+                before = len(found)
+                find(before + cfg.max_skeletons)
+                if len(found) > before:
+                    i, worth = next_skeleton(skeleton_tries, n_steps, untrained)
             variants, per_variant = found[i], variant_tries[i]
-            n_steps = len(_steps_of_all(variants[0], macro_map, self.basis))
-            v = next_variant(per_variant, n_steps, last_variant[i])
+            v = next_variant(per_variant, n_steps[i], last_variant[i])
             last_variant[i] = v
             skel = variants[v]
-            j += 1
             names = [str(o) for o in skel]
             tried.append(names)
             try_skeleton.append(i)
             if progress:
                 which = f", variant {v + 1} of {len(variants)}" if len(variants) > 1 else ""
                 progress(f"skeleton {i + 1} (try {len(tried)}{which}): {' -> '.join(names)}")
-            key, sub = jax.random.split(key)
+            key, sub = keys.split(key)
             steps = [s for op in skel for s in expand(op, macro_map, self.basis)]
             stats: list[OpStats] = []
             accounting.append(stats)
             per_variant[v].append(stats)
+            skeleton_tries[i].append(stats)
             tr = _Try.start(sub, steps, stats, counter, rolled, t0, init, atoms0,
                             cfg.particles, cfg.backtracks)
             out, why = self._continuous(tr, init, goal, progress)
@@ -724,7 +766,7 @@ class Planner:
         macro_map = {m.name: m for m in macros}
         steps = [s for op in skeleton for s in expand(op, macro_map, self.basis)]
         counter, stats = SampleCounter(), []
-        key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed), attempt)
+        key = keys.seeded(self.config.seed, attempt)
         spent = self.config.budget - (self.config.budget if budget is None else budget)
         tr = _Try.start(key, steps, stats, counter, spent, t0, init, atoms0,
                         self.config.particles, self.config.backtracks)
@@ -914,7 +956,7 @@ class Planner:
                 if name != GENERIC:
                     own = own.primary if isinstance(own, Mixture) else own
                     sampler = Mixture(dataclasses.replace(own, n=GRASP_CHECK_DRAWS), generic)
-            ok &= self.proposer.graspable_in(jax.random.fold_in(key, i), State(qpos, qvel), obj,
+            ok &= self.proposer.graspable_in(keys.fold_in(key, i), State(qpos, qvel), obj,
                                              sampler, home, held)
         return ok
 

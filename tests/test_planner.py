@@ -15,6 +15,7 @@ from mjx_tamp.planner import (
     OpStats,
     Planner,
     PlannerConfig,
+    next_skeleton,
     next_variant,
     success_estimate,
 )
@@ -213,6 +214,26 @@ def test_a_variant_keeps_the_next_try_only_after_failing_at_its_last_step():
     assert next_variant(tries, 4, 0) == 1
     assert next_variant([[near_miss, early], [early], []], 4, 1) == 0
     assert next_variant([[early]], 4, 0) == 0  # a skeleton with one variant keeps it
+
+
+def test_a_skeleton_that_lost_a_later_step_is_tried_again_before_new_or_failing_ones():
+    # the edge_lever case: a 6-step composition passed its push and lost the grasp after it;
+    # two 3-step skeletons failed at their first step, one is untried
+    lost_late, early = _try(3, 0), _try(0)
+    tries, n_steps, untrained = [[lost_late], [early], [early], []], [6, 3, 3, 3], [0] * 4
+    assert next_skeleton(tries, n_steps, untrained) == (0, True)
+    # tried again, it got no further: now the untried one, then the one failed least often
+    tries[0].append(_try(2, 0))
+    assert next_skeleton(tries, n_steps, untrained) == (3, True)
+    tries[3].append(_try(0))
+    tries[1].append(_try(0))
+    assert next_skeleton(tries, n_steps, untrained) == (0, False)  # passed a step: best odds
+    tries[0].append(_try(0))
+    assert next_skeleton(tries, n_steps, untrained) == (2, False)
+    # among untried skeletons, the fewest untrained steps first, then the order found
+    assert next_skeleton([[], [], []], [3, 3, 3], [1, 0, 0]) == (1, True)
+    # the one retried got further this time: it keeps the next try
+    assert next_skeleton([[_try(2, 0), _try(2, 2, 0)], []], [4, 4], [0, 0]) == (0, True)
 
 
 def test_bad_input_is_refused():
