@@ -42,6 +42,7 @@ from learn import features, training
 from learn import scorer as scorer_lib
 from learn.features import FeatureSpec
 from learn.novelty import FAMILIAR, novelty
+from mjx_tamp.arrays import f32
 from mjx_tamp.errors import ConfigError, ParameterError
 from mjx_tamp.geometry import Pose, SurfaceCloud
 from mjx_tamp.persistent import persistent_jit
@@ -302,7 +303,7 @@ class LearnedSampler:
 
 
 def _f32(x) -> Array:
-    return jnp.asarray(np.asarray(x, np.float64), jnp.float32)
+    return f32(np.asarray(x, np.float64))
 
 
 def decode_grasps(scene: Scene, obj: str, qpos: np.ndarray, vec: np.ndarray,
@@ -344,7 +345,7 @@ def decode_contacts(scene: Scene, tool: str, target: str, support: str, qpos: np
     """Contact vectors (B, n, 13) (or version 1's 12) -> Samples(SurfaceParams (B, n), valid
     (B, n)); the push length (NaN for version 1: the push sampler draws it) rides along."""
     pos, quat, push, length = features.decode_contact(vec)
-    ns = jnp.asarray(contact.support_normals(scene, target, support, qpos), jnp.float32)
+    ns = f32(contact.support_normals(scene, target, support, qpos))
     _, points, _ = contact.tool_geometry(scene, tool, ns)
     out = _contact_checks(Pose(_f32(pos), _f32(quat)), _f32(push), points,
                           bodies.body_cloud(scene, target), bodies.body_poses(scene, target, qpos),

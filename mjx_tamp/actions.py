@@ -29,6 +29,7 @@ import jax
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from mjx_tamp import keys
 from mjx_tamp.geometry import Pose
 from mjx_tamp.robot import ik, panda
 from mjx_tamp.robot.collision import CollisionChecker
@@ -176,7 +177,7 @@ class Proposer:
         name = op.schema.name
         roles = roles_of(op)
         sampler = samplers[slot_of(op)]
-        k_s, k_ik, k_push = jax.random.split(key, 3)
+        k_s, k_ik, k_push = keys.split(key, 3)
         t0 = time.perf_counter()
         samples = counter.draw(sampler, k_s, self.scene, roles, states)
         valid = np.asarray(samples.valid)
@@ -245,7 +246,7 @@ class Proposer:
         grasp = basis_schemas()["grasp"]
         out = []
         for i, obj in enumerate(objects):
-            prop = self.propose(jax.random.fold_in(key, i), ground_op(grasp, (obj,)), states,
+            prop = self.propose(keys.fold_in(key, i), ground_op(grasp, (obj,)), states,
                                 {SlotKind.GRASP: sampler}, SampleCounter(), particles)
             if prop.call is not None:
                 out.append(obj)
@@ -305,7 +306,7 @@ class Proposer:
         pos, quat = self.scene.object_pose(qpos, obj)
         tcp = Pose(np.asarray(pos, np.float32), np.asarray(quat, np.float32)) @ g
         m = self.motion
-        k1, k2, k3 = jax.random.split(k_ik, 3)
+        k1, k2, k3 = keys.split(k_ik, 3)
         q_g, ok_g = self._ik(k1, tcp, q_now)
         q_pre, ok_p = self._ik(k2, _offset(tcp, local=np.array([0, 0, -m.approach])), q_g, True)
         q_lift, ok_l = self._ik(k3, _offset(tcp, world=np.array([0, 0, m.lift])), q_g, True)
@@ -334,7 +335,7 @@ class Proposer:
         g = self._held_grasp(qpos, q_now, obj)
         world = _pose_np(params.world)
         tcp = _offset(world, world=np.array([0, 0, m.release_gap])) @ g
-        k1, k2, k3 = jax.random.split(k_ik, 3)
+        k1, k2, k3 = keys.split(k_ik, 3)
         q_rel, ok_r = self._ik(k1, tcp, q_now)
         q_pre, ok_p = self._ik(k2, _offset(tcp, world=np.array([0, 0, m.lift])), q_rel, True)
         q_ret, ok_t = self._ik(k3, _offset(tcp, local=np.array([0, 0, -m.approach])), q_rel,

@@ -11,12 +11,12 @@ import enum
 from functools import cached_property
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import trimesh
 from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
+from mjx_tamp.arrays import f32
 from mjx_tamp.errors import ConfigError
 
 MAX_HULL_VERTICES = 32
@@ -247,5 +247,4 @@ class Shape:
                     keep &= ~inside
             pts.append(p[keep])
             nrm.append(normal[keep])
-        return SurfaceCloud(jnp.asarray(np.concatenate(pts), jnp.float32),
-                            jnp.asarray(np.concatenate(nrm), jnp.float32))
+        return SurfaceCloud(f32(np.concatenate(pts)), f32(np.concatenate(nrm)))

@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_tamp.arrays import f32
 from mjx_tamp.batching import bucket_size, pad_rows
 from mjx_tamp.errors import ConfigError, ParameterError
 from mjx_tamp.geometry.pose import Pose, array_namespace, matrix_to_quat, quat_to_matrix
@@ -82,10 +83,10 @@ class IKResult(NamedTuple):
     rot_err: Array
 
 
-_DH = jnp.asarray(panda.DH, jnp.float32)
+_DH = f32(panda.DH)
 _DH_NP = np.asarray(panda.DH, np.float32)
-_LO = jnp.asarray(panda.JOINT_LIMITS[:, 0], jnp.float32)
-_HI = jnp.asarray(panda.JOINT_LIMITS[:, 1], jnp.float32)
+_LO = f32(panda.JOINT_LIMITS[:, 0])
+_HI = f32(panda.JOINT_LIMITS[:, 1])
 
 
 def _dh_matrix(a: Array, d: Array, alpha: Array, theta: Array) -> Array:

@@ -17,6 +17,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 import jax
 import numpy as np
 
+from mjx_tamp import keys
 from mjx_tamp.errors import ConfigError, ParameterError, UnknownNameError
 from mjx_tamp.sim.scene import Scene
 from mjx_tamp.sim.state import State
@@ -122,10 +123,12 @@ class Mixture:
 
     def __call__(self, key: jax.Array, scene: Scene, roles: Mapping[str, str],
                  states: State) -> Samples:
-        k1, k2 = jax.random.split(key)
+        k1, k2 = keys.split(key)
         a = self.primary(k1, scene, roles, states)
         b = self.fallback(k2, scene, roles, states)
-        cat = lambda x, y: jax.numpy.concatenate([x, y], axis=1)  # noqa: E731
+        # joined in NumPy: no device program per shape pair
+        cat = lambda x, y: jax.device_put(np.concatenate(  # noqa: E731
+            [np.asarray(x), np.asarray(y)], axis=1))
         return Samples(jax.tree.map(cat, a.params, b.params), cat(a.valid, b.valid))
 
     @property

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 import trimesh
 
+from mjx_tamp.arrays import f32
 from mjx_tamp.errors import UnknownNameError
 from mjx_tamp.geometry import GeomKind, Pose, Shape, SurfaceCloud, box, quat_to_matrix
 from mjx_tamp.geometry.pose import array_namespace
@@ -206,7 +207,7 @@ def hull_planes(shape: Shape, faces: int = HULL_FACES) -> Array:
         if len(eq) > faces:
             eq = _box_planes(boxes, i)
         out.append(np.resize(eq, (faces, 4)))
-    return jnp.asarray(np.asarray(out), jnp.float32)
+    return f32(np.asarray(out))
 
 
 def distinct_faces(planes: Array) -> Array:
@@ -215,7 +216,7 @@ def distinct_faces(planes: Array) -> Array:
     bottom. Fewer planes make the learned placement decoder's first-touch search over a whole
     cloud cheaper (``benchmarks/placement_decode.py`` times it)."""
     eq = np.asarray(planes)
-    return jnp.asarray(eq[:, :max(len(np.unique(piece, axis=0)) for piece in eq)])
+    return f32(eq[:, :max(len(np.unique(piece, axis=0)) for piece in eq)])
 
 
 @functools.lru_cache(maxsize=16)
@@ -247,7 +248,7 @@ def shape_cloud(shape: Shape, n: int = CLOUD_POINTS, seed: int = 0) -> SurfaceCl
     cloud = shape.surface_cloud(n, seed=seed)
     m = cloud.size
     sel = np.random.default_rng(seed).choice(m, n, replace=m < n) if m != n else np.arange(n)
-    return SurfaceCloud(cloud.points[sel], cloud.normals[sel])
+    return SurfaceCloud(f32(np.asarray(cloud.points)[sel]), f32(np.asarray(cloud.normals)[sel]))
 
 
 REST_MIN_PROBABILITY = 0.01
@@ -385,4 +386,4 @@ def cloud_subset(cloud: SurfaceCloud, n: int, seed: int = 0) -> Array:
     """``n`` fixed points (n, 3) of ``cloud`` for penetration checks."""
     pts = np.asarray(cloud.points)
     sel = np.random.default_rng(seed).choice(len(pts), n, replace=len(pts) < n)
-    return jnp.asarray(pts[sel])
+    return f32(pts[sel])

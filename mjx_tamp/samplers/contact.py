@@ -37,6 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_tamp.arrays import f32
 from mjx_tamp.errors import ConfigError, UnknownNameError
 from mjx_tamp.geometry import Pose, SurfaceCloud
 from mjx_tamp.persistent import persistent_jit
@@ -125,8 +126,8 @@ def _nearest_up_normal(cloud: SurfaceCloud, target_pos: np.ndarray, pose: Pose |
     if pose is None:
         wp, wn = np.broadcast_to(pts, (b,) + pts.shape), np.broadcast_to(nrm, (b,) + nrm.shape)
     else:
-        pp = Pose(pose.pos[:, None], pose.quat[:, None])
-        wp, wn = np.asarray(pp.apply(jnp.asarray(pts))), np.asarray(pp.rotate(jnp.asarray(nrm)))
+        pp = Pose(np.asarray(pose.pos)[:, None], np.asarray(pose.quat)[:, None])
+        wp, wn = pp.apply(pts), pp.rotate(nrm)  # NumPy: no device program per shape
     d = np.linalg.norm(wp - target_pos[:, None], axis=-1)
     d = np.where(wn[..., 2] > 0.5, d, np.inf)
     best = np.argmin(d, -1)
@@ -186,7 +187,7 @@ def contact_object(key: Array, scene: Scene, tool: str, target: str, support: st
     check_count(n)
     qpos = check_states(scene, states)
     target_pose = bodies.body_poses(scene, target, qpos)
-    ns = jnp.asarray(support_normals(scene, target, support, qpos), jnp.float32)
+    ns = f32(support_normals(scene, target, support, qpos))
     cloud, points, orienting = tool_geometry(scene, tool, ns, gripper_tilt)
     probs, probe = (None, 0.0) if tool == GRIPPER else tool_proposal(scene, tool)
     return sample_contacts(
@@ -218,7 +219,7 @@ def tip_proposal(cloud: SurfaceCloud) -> tuple[np.ndarray, float]:
 def tool_proposal(scene: Scene, tool: str) -> tuple[Array, float]:
     """:func:`tip_proposal` of the held ``tool``'s cloud (computed once per scene)."""
     probs, probe = tip_proposal(bodies.body_cloud(scene, tool))
-    return jnp.asarray(probs, jnp.float32), probe
+    return f32(probs), probe
 
 
 def obstacle_tolerance(tool: str, tol: float = PENETRATION_TOL) -> float:

@@ -29,6 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_tamp.arrays import f32, i32
 from mjx_tamp.errors import ConfigError, UnknownNameError
 from mjx_tamp.geometry import Pose, SurfaceCloud
 from mjx_tamp.persistent import persistent_jit
@@ -112,9 +113,8 @@ def antipodal_pairs(cloud: SurfaceCloud, config: GraspConfig = GraspConfig()) ->
     count = len(pairs)
     size = max(MIN_PAIRS, 1 << int(np.ceil(np.log2(max(count, 1)))))
     idx = np.resize(pairs, (size, 2)) if count else np.zeros((size, 2), int)
-    f = lambda a: jnp.asarray(a, jnp.float32)  # noqa: E731
-    return AntipodalPairs(f(pts[idx[:, 0]]), f(nrm[idx[:, 0]]), f(pts[idx[:, 1]]),
-                          f(nrm[idx[:, 1]]), jnp.asarray(count, jnp.int32))
+    return AntipodalPairs(f32(pts[idx[:, 0]]), f32(nrm[idx[:, 0]]), f32(pts[idx[:, 1]]),
+                          f32(nrm[idx[:, 1]]), i32(count))
 
 
 def hand_rotation(closing: Array, angle: Array, flip: Array) -> Array:

@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_tamp.arrays import f32
 from mjx_tamp.errors import ConfigError, ParameterError
 from mjx_tamp.geometry import Pose, quat_to_matrix
 from mjx_tamp.persistent import persistent_jit
@@ -94,7 +95,7 @@ def sample_push(key: Array, q_start, tcp_start: Pose, direction, config: PushCon
     from ``config.distance``, except where ``distance`` (B,) gives a finite one (clipped to
     that range). Returns (PushTrajectory, valid (B,)). Raises :class:`ParameterError` on bad
     shapes or non-unit directions."""
-    q0 = jnp.asarray(q_start, jnp.float32)
+    q0 = f32(q_start)
     if q0.ndim != 2 or q0.shape[1] != panda.N_ARM or q0.shape[0] == 0:
         raise ParameterError(f"q_start must have shape (B>=1, 7), got {tuple(q0.shape)}")
     b = q0.shape[0]
@@ -105,14 +106,14 @@ def sample_push(key: Array, q_start, tcp_start: Pose, direction, config: PushCon
     lo, hi = config.distance
     dist = jax.random.uniform(key, (b,), minval=lo, maxval=hi)
     if distance is not None:
-        given = jnp.asarray(distance, jnp.float32)
+        given = np.asarray(distance, np.float32)
         if given.shape != (b,):
             raise ParameterError(f"distance must have shape ({b},), got {tuple(given.shape)}")
-        dist = jnp.where(jnp.isfinite(given), jnp.clip(given, lo, hi), dist)
-    return _follow(q0, jnp.asarray(tcp_start.pos, jnp.float32),
-                   quat_to_matrix(jnp.asarray(tcp_start.quat, jnp.float32)),
-                   jnp.asarray(d, jnp.float32), dist, jnp.asarray(base_pos, jnp.float32),
-                   config)
+        dist = f32(np.where(np.isfinite(given), np.clip(given, lo, hi), np.asarray(dist)))
+    # host-side conversions and pose maths in NumPy: no device program per shape
+    return _follow(q0, f32(tcp_start.pos),
+                   f32(quat_to_matrix(np.asarray(tcp_start.quat, np.float32))),
+                   f32(d), dist, f32(base_pos), config)
 
 
 def plan_to_pose(key: Array, checker: CollisionChecker, q_start, target: Pose, seed: int = 0,
