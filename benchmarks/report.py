@@ -36,10 +36,12 @@ except ModuleNotFoundError:  # run as a file
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
-BENCHES = ("planning", "learned_vs_generic", "composition", "rollout_throughput", "samplers",
-           "placement_decode", "solve_profile", "novel_objects", "scaling")
+BENCHES = ("planning", "learned_vs_generic", "composition", "rollout_throughput",
+           "rollout_pieces", "samplers", "placement_decode", "solve_profile", "novel_objects",
+           "scaling")
 TITLES = {"planning": "Planning", "learned_vs_generic": "Learned vs generic samplers",
           "composition": "Composition", "rollout_throughput": "Rollout throughput",
+          "rollout_pieces": "Rollouts in pieces",
           "samplers": "Samplers, IK and BiRRT", "placement_decode": "Placement decoding",
           "solve_profile": "Where a solve's time goes",
           "novel_objects": "Objects no training saw",
@@ -527,8 +529,35 @@ def scaling_tables(found: list[dict], bench: str) -> tuple[list, dict]:
     return [("One sweep on 1 and 2 workers", t)], {}
 
 
+def pieces_tables(found: list[dict], bench: str) -> tuple[list, dict]:
+    """Per task and sampler, the latest run's seeds summed: wall and steps of one piece against
+    pieces, with the outcome agreement."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in found:
+        groups.setdefault((r["task"], r["sampler"], variant_of(r, bench)), []).append(r)
+    t = Table(bench, ["task", "sampler", "seeds", "calls", "samples", "one piece s", "pieces s",
+                      "speedup", "steps ratio", "reasons agree", "end diff > 1e-6"])
+    for key in sorted(groups, key=lambda k: (k[0], k[1], k[2] or "")):
+        rs = groups[key]
+        latest = [r for r in rs if r.get("run_started") == rs[-1].get("run_started")]
+        one, pieces = sum(r["one_piece_s"] for r in latest), sum(r["pieces_s"] for r in latest)
+        steps = sum(r["one_piece_steps"] for r in latest) / max(
+            sum(r["pieces_steps"] for r in latest), 1)
+        n = sum(r["samples"] for r in latest)
+        t.add(latest[-1], [key[0], key[1], seed_range([r["seed"] for r in latest]),
+                           sum(r["calls"] for r in latest), n, round(one, 2), round(pieces, 2),
+                           round(one / pieces, 2) if pieces else None, round(steps, 2),
+                           round(sum(r["reasons_agree"] * r["samples"] for r in latest) / n, 4),
+                           round(sum(r["end_diff_over_1e6"] * r["samples"] for r in latest)
+                                 / n, 4)], latest)
+    t.intro = ("The same calls rolled out both ways in one process, alternating; wall times are "
+               "medians over the repeats, summed over seeds.\n")
+    return [("One piece against pieces", t)], {}
+
+
 TABLES = {"planning": planning_tables, "learned_vs_generic": lvg_tables,
           "composition": composition_tables, "rollout_throughput": rollout_tables,
+          "rollout_pieces": pieces_tables,
           "samplers": sampler_tables, "placement_decode": placement_tables,
           "solve_profile": profile_tables, "novel_objects": novel_tables,
           "scaling": scaling_tables}
