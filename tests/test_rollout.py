@@ -220,11 +220,9 @@ def test_nan_sample_fails_alone(hook, calls, runs, backend):
 
 
 def test_finished_samples_leave_the_rollout_and_the_rest_end_as_before(hook, calls):
-    """Rolled out in pieces, a sample that failed early leaves the batch; the others end as in
-    one piece over the whole horizon (the same outcome and steps; the warm start a piece starts
-    from is the solver's solution at its start state, not the step before's, so end states
-    agree to float tolerance, not bit for bit), and a sequential replay reproduces each
-    pieced sample bit for bit."""
+    """Rolled out in pieces, a sample that failed early leaves the batch, and every sample ends
+    bit for bit as in one piece over the whole horizon (each piece starts from the warm start
+    its sample's last step left) and as a sequential replay of it."""
     sc = hook.scene
     pos, yaw = tool_frame(hook, "l_stick")
     q_low = ik(pos + [0.0, -0.15, -0.02], down(yaw))  # into the table: collides early
@@ -233,10 +231,10 @@ def test_finished_samples_leave_the_rollout_and_the_rest_end_as_before(hook, cal
     for call in (calls["push"], calls["grasp"], mixed):
         one = native_rollout(sc, call, piece_s=None, progress=False)
         pieced = native_rollout(sc, call, progress=False)
-        np.testing.assert_array_equal(pieced.reason, one.reason)
-        np.testing.assert_array_equal(pieced.settled, one.settled)
-        np.testing.assert_array_equal(pieced.steps, one.steps)
-        np.testing.assert_allclose(pieced.state.qpos, one.state.qpos, atol=1e-6)
+        for field in ("reason", "settled", "steps"):
+            np.testing.assert_array_equal(getattr(pieced, field), getattr(one, field))
+        np.testing.assert_array_equal(pieced.state.qpos, one.state.qpos)
+        np.testing.assert_array_equal(pieced.state.qvel, one.state.qvel)
         for j in np.flatnonzero(pieced.ok):
             end, _ = execute(sc, State(call.start.qpos[j], call.start.qvel[j]),
                              call.program[j], call.timing.settle_max_s,

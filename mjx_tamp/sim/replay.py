@@ -14,15 +14,7 @@ import mujoco
 import numpy as np
 
 from mjx_tamp.robot.control import Program, reference_ctrl
-from mjx_tamp.sim.rollout import (
-    BLOCK_STEPS,
-    Limits,
-    _at_rest,
-    _consts,
-    physics_model,
-    piece_steps,
-    piece_warm_start,
-)
+from mjx_tamp.sim.rollout import BLOCK_STEPS, Limits, _at_rest, _consts, physics_model
 from mjx_tamp.sim.scene import Scene
 from mjx_tamp.sim.state import State
 
@@ -51,9 +43,7 @@ def execute(scene: Scene, state: State, program: Program, settle_max_s: float = 
             n_steps: int | None = None) -> tuple[State, Trajectory]:
     """Runs ``program`` (unbatched: q (W, 7), t (W,), grip (W,)) from ``state`` in native MuJoCo,
     then holds the last command until the objects rest or ``settle_max_s`` passes; with
-    ``n_steps``, exactly that many control steps (to reproduce a rollout step for step). A new
-    rollout piece starts every :func:`~mjx_tamp.sim.rollout.piece_steps` steps, and so does
-    the solver's warm start here (:func:`~mjx_tamp.sim.rollout.piece_warm_start`)."""
+    ``n_steps``, exactly that many control steps (to reproduce a rollout step for step)."""
     m = physics_model(scene)
     d = data or mujoco.MjData(m)
     d.qpos[:] = np.asarray(state.qpos, np.float64)
@@ -64,13 +54,10 @@ def execute(scene: Scene, state: State, program: Program, settle_max_s: float = 
     n_motion = int(np.ceil(end / dt))
     n_max = n_motion + int(np.ceil(settle_max_s / dt)) if n_steps is None else int(n_steps)
     consts = _consts(scene, limits)  # the rollout backends' rest test, not a copy of it
-    piece = piece_steps(dt)
     qs, vs, gs = [], [], []
     was_rest = False
     for i in range(n_max):
         ctrl = reference_ctrl(program, i * dt)
-        if i and i % piece == 0:
-            d.qacc_warmstart[:] = piece_warm_start(m, d, d.qpos.copy(), d.qvel.copy(), ctrl)
         d.ctrl[:] = ctrl
         mujoco.mj_step(m, d)
         qs.append(d.qpos.copy())

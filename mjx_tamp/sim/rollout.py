@@ -28,6 +28,7 @@ which samples fail and why (:class:`Reason`), and on the end states within float
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import enum
 import functools
@@ -604,8 +605,9 @@ def mjx_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), chu
 @dataclasses.dataclass(frozen=True, eq=False)
 class _NativeModel:
     model: mujoco.MjModel  # the scene's model plus contact sensors (gripper vs each body)
-    datas: tuple[mujoco.MjData, ...]
-    pool: object  # mujoco.rollout.Rollout
+    datas: tuple[mujoco.MjData, ...]  # one per thread
+    runners: tuple[object, ...]  # one mujoco.rollout.Rollout(nthread=0) per thread
+    threads: object  # a ThreadPoolExecutor of as many threads, or None for one
 
 
 _NATIVE: dict = {}
@@ -643,7 +645,10 @@ def _native_model(scene: Scene, nthread: int, settings: SimSettings) -> _NativeM
                         intprm=[1 | (1 << 3), 1, 1])  # found + dist, min distance, 1 contact
     model = spec.compile()
     datas = tuple(mujoco.MjData(model) for _ in range(nthread))
-    nm = _NativeModel(model, datas, mj_rollout.Rollout(nthread=nthread if nthread > 1 else 0))
+    runners = tuple(mj_rollout.Rollout(nthread=0) for _ in range(nthread))
+    threads = (concurrent.futures.ThreadPoolExecutor(nthread, "native-rollout")
+               if nthread > 1 else None)
+    nm = _NativeModel(model, datas, runners, threads)
     _NATIVE[key] = (scene, nm)
     return nm
 
@@ -658,7 +663,7 @@ PIECE_S = 0.5
 """A native rollout runs in pieces of this many simulated seconds (rounded to whole blocks),
 counted from the start of its program; a sample that has failed or settled leaves the batch at
 the end of the piece it finished in, instead of being simulated to the longest horizon of its
-chunk. The sequential replay (:mod:`mjx_tamp.sim.replay`) starts a new piece at the same steps."""
+chunk."""
 
 
 def piece_steps(dt: float, piece_s: float | None = PIECE_S) -> int | None:
@@ -669,25 +674,6 @@ def piece_steps(dt: float, piece_s: float | None = PIECE_S) -> int | None:
     return max(BLOCK_STEPS, int(round(piece_s / dt / BLOCK_STEPS)) * BLOCK_STEPS)
 
 
-def piece_warm_start(model: mujoco.MjModel, data: mujoco.MjData, qpos: np.ndarray,
-                     qvel: np.ndarray, ctrl: np.ndarray) -> np.ndarray:
-    """The constraint solver's warm start (nv,) for the step that starts a new piece at state
-    (``qpos``, ``qvel``) under ``ctrl``: the accelerations MuJoCo's forward dynamics finds there
-    from a zero warm start, which the step then refines with its own solver iterations.
-
-    ``mujoco.rollout`` returns states without the warm start the next step would have used,
-    and a zero one, with a few solver iterations, changes the trajectory (a pushed stick
-    spun up on contact onset). Defined from the state alone, the warm start is the same
-    whichever samples share the piece, so the sequential replay reproduces each sample
-    exactly. ``data`` is scratch space."""
-    data.qpos[:] = qpos
-    data.qvel[:] = qvel
-    data.ctrl[:] = ctrl
-    data.qacc_warmstart[:] = 0.0
-    mujoco.mj_forward(model, data)
-    return data.qacc.copy()
-
-
 def native_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), chunk: int = 64,
                    progress: bool | None = None, nthread: int | None = None,
                    piece_s: float | None = PIECE_S, settings: SimSettings = SimSettings()
@@ -695,11 +681,12 @@ def native_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), 
     """The native backend: ``mujoco.rollout`` on ``nthread`` threads (:func:`native_threads`).
 
     Samples run together in pieces of ``piece_s`` (:data:`PIECE_S`) until they rest, fail or
-    time out; those that finished leave the batch between pieces, and those that go on start
-    the next piece from the warm start of :func:`piece_warm_start`. ``piece_s=None``: one
-    piece over the whole horizon (motion plus the longest settle), every sample simulated to
-    the chunk's longest. Either way a sample's outcome is independent of its chunk neighbours
-    and reproduced step for step by a sequential replay with the same pieces
+    time out; those that finished leave the batch between pieces. ``piece_s=None``: one piece
+    over the whole horizon (motion plus the longest settle), every sample simulated to the
+    chunk's longest. Each sample is rolled out on its own (``nthread`` at a time), and a piece
+    starts from the solver warm start the sample's last step left, so pieces change nothing:
+    a sample's steps are those of one uninterrupted simulation, independent of its chunk
+    neighbours and reproduced bit for bit by a sequential replay
     (:func:`mjx_tamp.sim.replay.execute`).
     """
     t_start = time.perf_counter()
@@ -719,6 +706,7 @@ def native_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), 
     was_rest = np.zeros(n, bool)  # the rest test held at the previous block end
     steps = np.zeros(n, np.int64)
     done = reason != 0
+    warm = np.zeros((n, scene.nv))  # each sample's solver warm start for its next step
     nstate = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)
     piece = piece_steps(dt, piece_s)
     sim_steps = 0
@@ -734,12 +722,6 @@ def native_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), 
                 length = int(last[act].max() - i0.min())
                 if piece is not None:
                     length = min(length, piece)
-                warm = None
-                if i0[0] > 0:
-                    scratch = nm.datas[0]
-                    warm = np.stack([piece_warm_start(m, scratch, qpos[j], qvel[j],
-                                                      reference_ctrl(prog[int(j)], i0[0] * dt))
-                                     for j in act])
                 sim_steps += length * act.size
                 _native_piece(scene, nm, c, limits, prog, act, i0, length, qpos, qvel, reason,
                               settled, was_rest, steps, done, end, last, allowed, nstate, warm)
@@ -750,10 +732,49 @@ def native_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), 
                          sim_steps, time.perf_counter() - t_start)
 
 
+def _simulate(nm: _NativeModel, init: np.ndarray, ctrl: np.ndarray, warm: np.ndarray,
+              nstate: int) -> tuple[np.ndarray, np.ndarray]:
+    """(states (b, length, nstate), sensor data (b, length, n)) of ``b`` samples from ``init``
+    (b, nstate) under ``ctrl`` (b, length, nu), each from its warm start ``warm`` (b, nv),
+    which it replaces with the one its last step left.
+
+    One ``mujoco.rollout`` call per sample, on the calling thread of each of the model's
+    threads, which take the samples in turn as they come free: ``mujoco.rollout`` returns no
+    warm start, but the data it steps keeps the last one, which a batched call would lose
+    between its samples. A sample's result does not depend on which thread ran it."""
+    m = nm.model
+    b, length = ctrl.shape[:2]
+    state = np.empty((b, length, nstate))
+    sens = np.empty((b, length, m.nsensordata))
+
+    init, ctrl = np.ascontiguousarray(init), np.ascontiguousarray(ctrl)
+    spec = mujoco.mjtState.mjSTATE_CTRL.value
+    todo = iter(range(b))  # shared: each thread takes the next sample (next() holds the GIL)
+
+    def run(k: int) -> None:
+        d, runner = nm.datas[k], nm.runners[k]
+        w = np.zeros((1, m.nv))
+        for r in todo:
+            w[0] = warm[r]
+            # shapes and types are right by construction: skip the wrapper's checks, which
+            # cost more than a short piece's physics
+            runner.rollout([m], [d], init[r:r + 1], ctrl[r:r + 1], control_spec=spec,
+                           skip_checks=True, nstep=length, initial_warmstart=w,
+                           state=state[r:r + 1], sensordata=sens[r:r + 1])
+            warm[r] = d.qacc_warmstart
+
+    if nm.threads is None or b == 1:
+        run(0)
+    else:
+        for f in [nm.threads.submit(run, k) for k in range(min(b, len(nm.datas)))]:
+            f.result()
+    return state, sens
+
+
 def _native_piece(scene, nm, c, limits, prog, act, i0, length, qpos, qvel, reason, settled,
                   was_rest, steps, done, end, last, allowed, nstate, warm):
-    """Simulates samples ``act`` for ``length`` steps from step ``i0`` (from the solver warm
-    starts ``warm`` (b, nv), None: zero) and updates the arrays."""
+    """Simulates samples ``act`` for ``length`` steps from step ``i0`` (from, and updating,
+    their solver warm starts ``warm`` (n, nv)) and updates the arrays."""
     m = nm.model
     nq, nv = scene.nq, scene.nv
     dt = float(m.opt.timestep)
@@ -764,8 +785,9 @@ def _native_piece(scene, nm, c, limits, prog, act, i0, length, qpos, qvel, reaso
     init[:, 1 + nq:1 + nq + nv] = qvel[act]
     times = i0[:, None] + np.arange(length)[None]  # (b, length) the step index of each control
     ctrl = np.stack([reference_ctrl(prog[int(j)], times[r] * dt) for r, j in enumerate(act)])
-    state, sens = nm.pool.rollout(m, list(nm.datas), init, ctrl, nstep=length,
-                                  initial_warmstart=warm)
+    w = warm[act]
+    state, sens = _simulate(nm, init, ctrl, w, nstate)
+    warm[act] = w
     tq = state[:, :, 1:1 + nq]
     tv = state[:, :, 1 + nq:1 + nq + nv]
     code = _state_code(c, limits, tq, tv, np)  # (b, length)
@@ -799,6 +821,6 @@ def _native_piece(scene, nm, c, limits, prog, act, i0, length, qpos, qvel, reaso
 
 
 __all__ = ["BLOCK_STEPS", "PIECE_S", "Backend", "Batching", "Limits", "SimSettings",
-           "default_batching", "piece_steps", "piece_warm_start",
+           "default_batching", "piece_steps",
            "mjx_model", "Reason", "RolloutResult", "choose_backend",
            "mjx_rollout", "native_rollout", "rollout"]
