@@ -85,11 +85,16 @@ def render_png(scene: Scene, state: State, path: str | Path, **kwargs) -> Path:
 
 
 def save_gif(frames: Sequence[np.ndarray], path: str | Path, fps: int = 20) -> Path:
-    import imageio.v2 as imageio
+    """Writes RGB ``frames`` (H, W, 3) uint8 as a looping GIF at ``fps``. Each frame gets its
+    own 256-colour palette by Pillow's fast octree quantiser: the default median cut took 10 ms
+    a frame at 360 x 270, most of a plan GIF's encoding, for no difference a render shows."""
+    from PIL import Image
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    imageio.mimsave(path, list(frames), duration=1.0 / fps, loop=0)
+    ims = [Image.fromarray(np.asarray(f, np.uint8)).quantize(
+        256, method=Image.Quantize.FASTOCTREE) for f in frames]
+    ims[0].save(path, save_all=True, append_images=ims[1:], duration=round(1000 / fps), loop=0)
     return path
 
 
