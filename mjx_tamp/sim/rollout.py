@@ -681,7 +681,8 @@ def native_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), 
     """The native backend: ``mujoco.rollout`` on ``nthread`` threads (:func:`native_threads`).
 
     Samples run together in pieces of ``piece_s`` (:data:`PIECE_S`) until they rest, fail or
-    time out; those that finished leave the batch between pieces. ``piece_s=None``: one piece
+    time out; those that finished leave the batch between pieces, until no more samples than
+    threads are left, which then finish in one piece. ``piece_s=None``: one piece
     over the whole horizon (motion plus the longest settle), every sample simulated to the
     chunk's longest. Each sample is rolled out on its own (``nthread`` at a time), and a piece
     starts from the solver warm start the sample's last step left, so pieces change nothing:
@@ -720,7 +721,9 @@ def native_rollout(scene: Scene, call: OperatorCall, limits: Limits = Limits(), 
                     break
                 i0 = steps[act]  # all equal within a piece: samples start together
                 length = int(last[act].max() - i0.min())
-                if piece is not None:
+                if piece is not None and act.size > nthread:
+                    # with no more samples than threads, the longest sets the wall time
+                    # whoever leaves: the rest in one piece saves the pieces' overhead
                     length = min(length, piece)
                 sim_steps += length * act.size
                 _native_piece(scene, nm, c, limits, prog, act, i0, length, qpos, qvel, reason,
