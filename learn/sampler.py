@@ -302,17 +302,13 @@ class LearnedSampler:
                                vec, self.perp_tol, self.tol)
 
 
-def _f32(x) -> Array:
-    return f32(np.asarray(x, np.float64))
-
-
 def decode_grasps(scene: Scene, obj: str, qpos: np.ndarray, vec: np.ndarray,
                   config: grasp.GraspConfig = DEFAULT_GRASP) -> Samples:
     """Grasp vectors (B, n, 9) -> Samples(GraspParams (B, n), valid (B, n))."""
     pos, quat = features.vector_to_pose(vec)
     cloud = bodies.body_cloud(scene, obj)
     _, self_points = grasp.shape_pairs(scene, obj, config)
-    return _grasp_checks(Pose(_f32(pos), _f32(quat)), cloud.points, self_points,
+    return _grasp_checks(Pose(f32(pos), f32(quat)), cloud.points, self_points,
                          bodies.body_poses(scene, obj, qpos),
                          bodies.obstacle_boxes(scene, qpos, exclude=(obj,)), config)
 
@@ -329,13 +325,13 @@ def decode_placements(scene: Scene, held: str, support: str, qpos: np.ndarray, v
     held_cloud = bodies.body_cloud(scene, held)
     held_shape = bodies.body_shape(scene, held)
     planes = bodies.hull_planes(bodies.body_shape(scene, support))
-    return _placement_checks(Pose(_f32(pos), _f32(quat)), held_cloud,
+    return _placement_checks(Pose(f32(pos), f32(quat)), held_cloud,
                              bodies.cloud_subset(held_cloud, placement.CHECK_POINTS),
                              bodies.distinct_faces(planes) if trim_faces else planes,
                              bodies.body_poses(scene, support, qpos),
                              bodies.obstacle_boxes(scene, qpos, exclude=(held,)),
-                             _f32(bodies.rest_downs(held_shape)),
-                             _f32(held_shape.mass_properties[1]), float(normal_z), float(tol),
+                             f32(bodies.rest_downs(held_shape)),
+                             f32(held_shape.mass_properties[1]), float(normal_z), float(tol),
                              bool(snap))
 
 
@@ -347,12 +343,12 @@ def decode_contacts(scene: Scene, tool: str, target: str, support: str, qpos: np
     pos, quat, push, length = features.decode_contact(vec)
     ns = f32(contact.support_normals(scene, target, support, qpos))
     _, points, _ = contact.tool_geometry(scene, tool, ns)
-    out = _contact_checks(Pose(_f32(pos), _f32(quat)), _f32(push), points,
+    out = _contact_checks(Pose(f32(pos), f32(quat)), f32(push), points,
                           bodies.body_cloud(scene, target), bodies.body_poses(scene, target, qpos),
                           bodies.hull_planes(scene.shape(target)), ns,
                           bodies.obstacle_boxes(scene, qpos, exclude=(tool, target)),
                           float(perp_tol), float(tol), contact.obstacle_tolerance(tool, tol))
-    return Samples(dataclasses.replace(out.params, distance=_f32(length)), out.valid)
+    return Samples(dataclasses.replace(out.params, distance=f32(length)), out.valid)
 
 
 def training_pairs(kind, scene: Scene, roles: Mapping[str, str], states: State | np.ndarray,

@@ -759,8 +759,8 @@ def _simulate(nm: _NativeModel, init: np.ndarray, ctrl: np.ndarray, warm: np.nda
         w = np.zeros((1, m.nv))
         for r in todo:
             w[0] = warm[r]
-            # shapes and types are right by construction: skip the wrapper's checks, which
-            # cost more than a short piece's physics
+            # shapes and types are right by construction: skip the wrapper's per-call
+            # checks, a measurable share of a short per-sample call
             runner.rollout([m], [d], init[r:r + 1], ctrl[r:r + 1], control_spec=spec,
                            skip_checks=True, nstep=length, initial_warmstart=w,
                            state=state[r:r + 1], sensordata=sens[r:r + 1])
