@@ -7,7 +7,8 @@ cheap checks (:mod:`mjx_tamp.samplers.checks`):
 - GRASP -> :class:`GraspParams`: the TCP pose as drawn; the fingers' closing width where they
   stop on the object (:func:`checks.closing_width`), p1/p2 the finger contacts on the closing
   line (n1 = the TCP's y axis, n2 = -n1). Valid: the object lies between the fingers, the width
-  is within the gripper's range, and :func:`checks.grasp_clear` (G's clearance and self tests).
+  is within the gripper's range, and :func:`checks.grasp_clear` (G's clearance and self tests);
+  where the drawn pose fails those, G's raised grasp of it (:func:`grasp.raise_tcp`).
 - PLACEMENT -> :class:`SurfaceParams`: the drawn pose in the support frame, turned about the
   held object's centre of mass onto its nearest resting face (:func:`_onto_rest`), then
   lowered (or raised) along the world z until it rests on the support: p1 (n1) is the held object's
@@ -68,11 +69,21 @@ DEFAULT_GRASP = grasp.GraspConfig()
 @persistent_jit(static_argnames=("config",))
 def _grasp_checks(tcp: Pose, surface: Array, self_points: Array, obj_pose: Pose,
                   obstacles: bodies.Boxes, config: grasp.GraspConfig) -> Samples:
-    def one(tcp, obj_pose, obs):
+    def holds(tcp, obj_pose, obs):
         width, between = checks.closing_width(tcp, surface)
         ok = between & (width >= config.min_width) & (width <= config.max_width)
         ok &= checks.grasp_clear(tcp, width, self_points, obj_pose, obs, config.clearance,
                                  config.self_tol)
+        return width, ok
+
+    def one(tcp, obj_pose, obs):
+        width, ok = holds(tcp, obj_pose, obs)
+        if config.raise_max > 0:  # G's raised grasp where the drawn one does not clear
+            raised = grasp.raise_tcp(tcp, width, self_points, config)
+            w_up, ok_up = holds(raised, obj_pose, obs)
+            ok_up &= checks.grip_depth(raised, w_up, self_points) >= config.min_grip_depth
+            tcp, width = grasp.choose(ok, tcp, ok_up, raised), jnp.where(ok, width, w_up)
+            ok = ok | ok_up
         y = tcp.rotation()[..., 1]
         half = 0.5 * width[:, None]
         return grasp.GraspParams(tcp, tcp.pos + half * y, y, tcp.pos - half * y, -y, width), ok

@@ -30,6 +30,7 @@ from mjx_tamp.samplers import (
     Sampler,
     SamplerKind,
     bodies,
+    checks,
     contact,
     grasp,
     placement,
@@ -134,8 +135,9 @@ def np_rotate(quat, vec) -> np.ndarray:
     return np_apply(np.zeros((len(np.asarray(quat).reshape(-1, 4)), 3)), quat, vec)
 
 
-def check_grasps(samples, obj_pose: Pose) -> int:
-    """Asserts the grasp definition for every valid candidate; returns how many were valid."""
+def check_grasps(samples, obj_pose: Pose, self_points) -> int:
+    """Asserts the grasp definition for every valid candidate (``self_points`` the object's
+    check points the sampler was given); returns how many were valid."""
     config = grasp.GraspConfig()
     v = np.asarray(samples.valid)
     g = samples.params
@@ -152,7 +154,17 @@ def check_grasps(samples, obj_pose: Pose) -> int:
     pos = rows(g.tcp.pos, v)
     np.testing.assert_allclose(np.abs(np.sum(rot[:, :, 1] * n1, -1)), 1.0, atol=1e-4)
     np.testing.assert_allclose(np.sum(rot[:, :, 2] * n1, -1), 0.0, atol=1e-4)
-    np.testing.assert_allclose(pos, p1 - 0.5 * w[:, None] * n1, atol=1e-5)
+    # the TCP at the pair's midpoint, or raised from it along the approach (a raised grasp)
+    back = np.sum((p1 - 0.5 * w[:, None] * n1 - pos) * rot[:, :, 2], -1)
+    np.testing.assert_allclose(pos + back[:, None] * rot[:, :, 2], p1 - 0.5 * w[:, None] * n1,
+                               atol=1e-5)
+    assert np.all((back >= -1e-5) & (back <= config.raise_max + 1e-5))
+    raised = back > 1e-5
+    if raised.any():  # which hold at least MIN_GRIP_DEPTH of the object between the pads
+        depth = np.asarray(checks.grip_depth(Pose(jnp.asarray(pos[raised]),
+                                                  jnp.asarray(rows(g.tcp.quat, v)[raised])),
+                                             jnp.asarray(w[raised]), self_points))
+        assert np.all(depth >= config.min_grip_depth - 1e-5)
     # the hand and the fingers stay CLEARANCE above the table top (objects sit mid-table)
     corners = np.einsum("nij,nkj->nki", rot, gripper_corners(w)) + pos[:, None]
     bidx = np.nonzero(v)[0]
@@ -170,10 +182,11 @@ def test_valid_grasps_satisfy_the_definition(shape, quat, lift, seed):
     cloud = bodies.shape_cloud(shape)
     pairs = grasp.antipodal_pairs(cloud)
     pose = resting_pose(shape, quat, lift)
-    s = grasp.sample_grasps(jax.random.PRNGKey(seed), pairs, bodies.cloud_subset(
-        cloud, grasp.SELF_POINTS), pose, table_obstacle(), N)
+    self_points = bodies.cloud_subset(cloud, grasp.SELF_POINTS)
+    s = grasp.sample_grasps(jax.random.PRNGKey(seed), pairs, self_points, pose, table_obstacle(),
+                            N)
     assert s.valid.shape == (B, N) and s.params.tcp.pos.shape == (B, N, 3)
-    n = check_grasps(s, pose)
+    n = check_grasps(s, pose, self_points)
     note(f"pairs {int(pairs.count)}, valid {n} of {B * N}")
     # the self check: no check point of the object deeper than SELF_TOL in a gripper box
     v = np.asarray(s.valid) & (np.cumsum(np.asarray(s.valid).ravel()) <= 256).reshape(B, N)
@@ -193,10 +206,10 @@ def test_box_grasps_close_on_opposite_faces():
     shape = Shape("block", (box((0.02, 0.03, 0.025)),), mass=0.1)
     cloud = bodies.shape_cloud(shape)
     pose = resting_pose(shape, (1, 0, 0, 0), 0.0)
-    s = grasp.sample_grasps(jax.random.PRNGKey(1), grasp.antipodal_pairs(cloud),
-                            bodies.cloud_subset(cloud, grasp.SELF_POINTS), pose,
-                            table_obstacle(), N)
-    assert check_grasps(s, pose) > 100
+    self_points = bodies.cloud_subset(cloud, grasp.SELF_POINTS)
+    s = grasp.sample_grasps(jax.random.PRNGKey(1), grasp.antipodal_pairs(cloud), self_points,
+                            pose, table_obstacle(), N)
+    assert check_grasps(s, pose, self_points) > 100
     v = np.asarray(s.valid)
     g = s.params
     fingers = bodies.gripper_boxes(g.width).transform(

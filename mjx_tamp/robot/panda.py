@@ -47,6 +47,11 @@ MAX_OPENING = 2 * FINGER_TRAVEL
 HAND_HALF = (0.03, 0.1, 0.029)  # the hand's collision box half extents, hand frame
 HAND_Z = 0.029  # its centre's offset along the hand's z axis
 SQUEEZE = 0.03  # how far past the closed stop a closing finger aims (m): ~30 N of grip
+FINGER_KV = 150.0
+"""The finger servo's damping (N s/m). With the force capped at ``finger_force`` the fingers
+close at about 0.36 m/s (1.8 mm a 5 ms step; at 50 they reached 0.56 m/s and more): a pad that
+meets a thin tool's side near its top stops there instead of driving into it until the contact
+turns over the top and presses the tool into the table."""
 N_ARM = 7
 REACH = 0.80
 """Horizontal distance (m) from the base within which IK finds a top-down hand pose at table
@@ -153,7 +158,7 @@ def panda_xml(base_pos=(0.0, 0.0, 0.0), gains: Gains = Gains(), arm_collides: bo
     # the closed stop: a closed gripper then presses with ~kp * SQUEEZE whatever the object's
     # width, like the real hand's force-controlled grasp, while command FINGER_TRAVEL is open.
     scale = (FINGER_TRAVEL + SQUEEZE) / FINGER_TRAVEL
-    kp, kv = gains.finger_kp, 50.0  # damped: fingers close at ~0.35 m/s, not slam
+    kp, kv = gains.finger_kp, FINGER_KV
     act += [
         f'<general name="act_finger_{side}" joint="finger_{side}" ctrlrange="0 {FINGER_TRAVEL}" '
         f'gainprm="{kp * scale:.12g}" biasprm="{-kp * SQUEEZE:.12g} {-kp:.12g} {-kv:.12g}" '

@@ -6,6 +6,7 @@ for callers holding (B, N) candidates. Every function here is pure and jittable.
 
 - :func:`grasp_clear`: the hand and the swept fingers keep ``clearance`` from every obstacle box
   and no point of the grasped object lies deeper than ``self_tol`` inside them;
+- :func:`grip_depth`: how much of the object a grasp holds between its pads along the approach;
 - :func:`closing_width`: how far apart the fingers stop when they close at a TCP pose (the
   outermost object points in the fingers' footprint), for grasps that do not come from a pair;
 - :func:`points_clear`: no check point of a posed body lies deeper than ``tol`` inside an
@@ -52,6 +53,26 @@ def grasp_clear(tcp: Pose, width: Array, self_points: Array, obj_pose: Pose,
                      world.half[..., None, :]),
         bodies.Boxes(obstacles.center, obstacles.rot, obstacles.half))  # (N, 3, K)
     return self_ok & jnp.all(sep >= clearance, axis=(-1, -2))
+
+
+GRIP_SIDE_TOL = 5e-4
+"""Points this far (m) outside the closed fingers' inner faces still count as between them."""
+
+
+def grip_depth(tcp: Pose, width: Array, points: Array) -> Array:
+    """(N,): the length (m) along the approach over which the pads of the gripper at ``tcp``
+    (Pose (N,), object frame) closed on ``width`` (N,) have the object between them: from the
+    finger tips back to the object point between the pads (``points`` (S, 3), object frame)
+    nearest the palm, at most the pads' length; 0 where no point lies between them."""
+    fx, _, fz = panda.FINGER_HALF
+    z0 = panda.FINGER_BASE - panda.TCP_OFFSET
+    tip = z0 + 2 * fz
+    local = jnp.einsum("nji,nsj->nsi", tcp.rotation(), points[None] - tcp.pos[:, None])
+    between = ((jnp.abs(local[..., 0]) <= fx)
+               & (jnp.abs(local[..., 1]) <= width[:, None] / 2 + GRIP_SIDE_TOL)
+               & (local[..., 2] <= tip))
+    nearest = jnp.min(jnp.where(between, jnp.maximum(local[..., 2], z0), jnp.inf), -1)
+    return jnp.where(jnp.isfinite(nearest), tip - nearest, 0.0)
 
 
 def closing_width(tcp: Pose, points: Array) -> tuple[Array, Array]:

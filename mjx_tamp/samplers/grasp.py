@@ -7,6 +7,11 @@ Definition (all in the object frame, tolerances below):
 - the TCP at c = p1 - (w / 2) n1 (the pair's midpoint on the closing line), the hand's y axis
   (the fingers' sliding axis) along +-n1, its z axis (approach) at a uniformly drawn angle about
   n1, x = y cross z;
+- where that pose does not clear (below), a *raised* grasp: the TCP backed off along the approach
+  by s, as far as still leaves MIN_GRIP_DEPTH of the object between the pads and at most
+  TIP_REACH - TIP_MARGIN (the pair stays on the pads), so the tips rise clear of the table under
+  a thin tool (a grasp at the midpoint holds at least TIP_REACH by construction: the pair itself
+  lies TIP_REACH behind the tips);
 - the hand and the fingers, swept from closed on the object (inner faces at +-w/2) to fully open,
   stay at least CLEARANCE from every other body (table, fixtures, other objects: oriented boxes,
   see :mod:`bodies`), and no surface point of the object itself lies deeper than SELF_TOL inside
@@ -47,6 +52,14 @@ MIN_WIDTH = 0.002
 CLEARANCE = 0.002
 SELF_TOL = 0.0015
 SELF_POINTS = 512
+TIP_REACH = panda.FINGER_BASE + 2 * panda.FINGER_HALF[2] - panda.TCP_OFFSET
+"""How far the finger tips reach past the TCP along the approach (m)."""
+TIP_MARGIN = 0.001
+"""A raised grasp keeps its pair at least this far (m) inside the pads' tips."""
+MIN_GRIP_DEPTH = TIP_REACH
+"""The least length (m) of the object a raised grasp holds between its pads along the approach:
+what every grasp at its pair's midpoint holds. With CLEARANCE under the tips, a flat object
+needs CLEARANCE + MIN_GRIP_DEPTH (7 mm) of thickness to be grasped lying on the table."""
 MIN_PAIRS = 1 << 14
 """Pair tables are padded to a power of two of at least this, so most shapes share a compile."""
 
@@ -61,6 +74,9 @@ class GraspConfig:
     max_width: float = panda.MAX_OPENING
     clearance: float = CLEARANCE
     self_tol: float = SELF_TOL
+    raise_max: float = TIP_REACH - TIP_MARGIN
+    """The most a raised grasp backs the TCP off its pair's midpoint (m; 0: no raised grasps)."""
+    min_grip_depth: float = MIN_GRIP_DEPTH
 
     def __post_init__(self):
         if not 0 < self.antipodal_tol < np.pi / 2:
@@ -70,6 +86,11 @@ class GraspConfig:
                               f"{self.min_width}, {self.max_width}")
         if self.lateral_tol <= 0 or self.clearance < 0 or self.self_tol < 0:
             raise ConfigError("lateral_tol must be > 0, clearance and self_tol >= 0")
+        if not 0 <= self.raise_max < TIP_REACH:
+            raise ConfigError(f"raise_max must be in [0, {TIP_REACH:.4f}) m (the pads' reach "
+                              f"past the TCP), got {self.raise_max}")
+        if self.min_grip_depth < 0:
+            raise ConfigError(f"min_grip_depth must be >= 0 m, got {self.min_grip_depth}")
 
 
 @jax.tree_util.register_dataclass
@@ -126,6 +147,22 @@ def hand_rotation(closing: Array, angle: Array, flip: Array) -> Array:
     return jnp.stack([jnp.cross(y, z), y, z], -1)
 
 
+def raise_tcp(tcp: Pose, width: Array, points: Array, config: GraspConfig) -> Pose:
+    """``tcp`` (Pose (N,), object frame) backed off along its approach (its z axis) as far as
+    leaves ``config.min_grip_depth`` of the object (``points`` (S, 3)) between the pads closed
+    on ``width`` (N,), at most ``config.raise_max``: the raised grasp of the module docstring."""
+    depth = checks.grip_depth(tcp, width, points)
+    s = jnp.clip(depth - config.min_grip_depth, 0.0, config.raise_max)
+    return Pose(tcp.pos - s[:, None] * tcp.rotation()[..., :, 2], tcp.quat)
+
+
+def choose(keep: Array, tcp: Pose, take: Array, other: Pose) -> Pose:
+    """``tcp`` where ``keep`` (N,) holds, else ``other`` where ``take`` (N,) holds."""
+    use = ~keep & take
+    return Pose(jnp.where(use[:, None], other.pos, tcp.pos),
+                jnp.where(use[:, None], other.quat, tcp.quat))
+
+
 @persistent_jit(static_argnames=("n", "config"))
 def sample_grasps(key: Array, pairs: AntipodalPairs, self_points: Array, obj_pose: Pose,
                   obstacles: bodies.Boxes, n: int, config: GraspConfig = GraspConfig()
@@ -147,10 +184,16 @@ def sample_grasps(key: Array, pairs: AntipodalPairs, self_points: Array, obj_pos
         angle = jax.random.uniform(k_ang, (n,), maxval=2 * jnp.pi)
         flip = jax.random.bernoulli(k_flip, 0.5, (n,))
         rot = hand_rotation(n1, angle, flip)
-        tcp = Pose.from_rotation_translation(rot, p1 - 0.5 * width[..., None] * n1)
-
+        mid = p1 - 0.5 * width[..., None] * n1
+        tcp = Pose.from_rotation_translation(rot, mid)
         clear = checks.grasp_clear(tcp, width, self_points, pose, obs, config.clearance,
                                    config.self_tol)
+        if config.raise_max > 0:  # where the midpoint grasp does not clear, try a raised one
+            raised = raise_tcp(tcp, width, self_points, config)
+            ok = (checks.grasp_clear(raised, width, self_points, pose, obs, config.clearance,
+                                     config.self_tol)
+                  & (checks.grip_depth(raised, width, self_points) >= config.min_grip_depth))
+            tcp, clear = choose(clear, tcp, ok, raised), clear | ok
         return GraspParams(tcp, p1, n1, p2, n2, width), (pairs.count > 0) & clear
 
     params, valid = jax.lax.map(one, (jax.random.split(key, b), obj_pose, obstacles))
