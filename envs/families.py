@@ -31,11 +31,17 @@ OVERLAP = 0.01
 """Pieces of one object overlap by this much (m), so their union has no internal faces."""
 
 
-def _rod(radius: float, half_length: float, pos=(0.0, 0.0, 0.0), sides: int = 10) -> Part:
+def _rod(radius: float, half_length: float, pos=(0.0, 0.0, 0.0), sides: int = 12) -> Part:
     """A round bar along x: a ``sides``-gon prism (at most 32 hull vertices, so MJX collides
-    it as a convex mesh)."""
-    v = prism_vertices(radius, half_length, sides)[:, [2, 0, 1]]  # the prism's axis z -> x
-    return convex(v, pos=pos)
+    it as a convex mesh), turned half a side about its axis so that, with ``sides`` a multiple
+    of 4, it rests on a face and has vertical faces at its sides: a grasp closes across those
+    (with a corner at the side, the closing line of every antipodal pair tilts by half a side
+    and the lower finger meets the table)."""
+    ring = prism_vertices(radius, half_length, sides)
+    turn = np.pi / sides
+    c, s = np.cos(turn), np.sin(turn)
+    ring = ring @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    return convex(ring[:, [2, 0, 1]], pos=pos)  # the prism's axis z -> x
 
 
 def _colour(rng: np.random.Generator) -> tuple[float, float, float, float]:

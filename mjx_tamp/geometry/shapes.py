@@ -70,7 +70,9 @@ class Part:
             return trimesh.creation.icosphere(subdivisions=2, radius=self.size[0])
         if self.kind is GeomKind.CAPSULE:
             r, h = self.size
-            return trimesh.creation.capsule(height=2 * h, radius=r, count=[16, 16])
+            # 32 around: a capsule lying on the table then has faces within 6 degrees of
+            # vertical at its sides, and a grasp's closing line across them clears the table
+            return trimesh.creation.capsule(height=2 * h, radius=r, count=[16, 32])
         return trimesh.Trimesh(vertices=self.vertices).convex_hull
 
     def transform(self) -> np.ndarray:
