@@ -480,7 +480,8 @@ def profile_tables(found: list[dict], bench: str) -> tuple[list, dict]:
 def novel_tables(found: list[dict], bench: str) -> tuple[list, dict]:
     """Per task, checkpoint and settings, the learned runs against the generic runs of the same
     instances and search settings (:func:`novel_objects.table`), those of the same variant
-    where it has them, else the main line's (a variant that changed only the checkpoint)."""
+    where it has them, else the main line's (a variant that changed only the checkpoint), else
+    another variant's at the same settings."""
     def setting(r: dict) -> str:
         return search({**r, "checkpoint": None}, 8)
 
@@ -497,8 +498,11 @@ def novel_tables(found: list[dict], bench: str) -> tuple[list, dict]:
                       "solved learned", "solved generic", "median samples L / G",
                       "x fewer samples [90%]", "median wall s L / G", "x faster [90%]"])
     for key in sorted(learned, key=lambda k: tuple(str(x) for x in k)):
-        # the generic runs of the same run (variant), else the main line's
-        pool = generic.get((key[0], key[1], key[3])) or generic.get((key[0], None, key[3]), {})
+        # the generic runs of the same run (variant), else the main line's, else those of any
+        # variant at the same settings (generic samplers use no checkpoint)
+        pool = (generic.get((key[0], key[1], key[3])) or generic.get((key[0], None, key[3]))
+                or next((g for (task, _, st), g in sorted(generic.items(), key=str)
+                         if task == key[0] and st == key[3]), {}))
         runs = [*learned[key].values(), *pool.values()]
         for s in novel_objects.table(runs):
             cells = [key[0] + (f" ({key[1]})" if key[1] else ""), key[2], s["objects"],
