@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import envs
-from mjx_tamp.geometry import Shape, box
+from mjx_tamp.geometry import GeomKind, Shape, box, capsule
 from mjx_tamp.planner import Planner, PlannerConfig
 from mjx_tamp.probe import SURVIVED, parse_steps, probe_steps
 from mjx_tamp.samplers import grasp
@@ -31,9 +31,15 @@ def bar(thickness: float) -> Shape:
 
 
 def valid_grasps(thickness: float, config: grasp.GraspConfig = grasp.GraspConfig()) -> int:
-    problem = envs.make("poke", bar(thickness), 0)
+    return valid_grasps_of(bar(thickness), "bar", config)
+
+
+def valid_grasps_of(obj, name: str, config: grasp.GraspConfig = grasp.GraspConfig(),
+                    seed: int = 0) -> int:
+    """Valid G candidates of 2,048 for ``obj`` lying where the poke puts its tool."""
+    problem = envs.make("poke", obj, seed)
     states = State(problem.state.qpos[None], problem.state.qvel[None])
-    return int(np.asarray(grasp.grasp_object(jax.random.PRNGKey(0), problem.scene, "bar",
+    return int(np.asarray(grasp.grasp_object(jax.random.PRNGKey(0), problem.scene, name,
                                              states, 2048, config).valid).sum())
 
 
@@ -51,3 +57,16 @@ def test_raised_grasps_of_a_thin_bar_hold_it_when_lifted():
     assert len(probe.outcomes) >= 4
     held = np.mean([o == SURVIVED for o in probe.outcomes])
     assert held >= 0.8, probe.outcomes
+
+
+def test_round_rods_lying_down_are_graspable():
+    """Antipodal pairs close along the faces' normals: a rod needs faces at its sides, or
+    every closing line tilts and the lower finger meets the table (see docs/design-notes.md)."""
+    dowel = Shape("dowel", (capsule(0.013, 0.15, euler=(0.0, np.pi / 2, 0.0)),), mass=0.1)
+    assert valid_grasps_of(dowel, "dowel") >= 10
+    def is_rod(seed: int) -> bool:  # the family's one kind made of a single convex mesh
+        parts = envs.make("poke", "poke_tool", seed).scene.shape("poke_tool").parts
+        return len(parts) == 1 and parts[0].kind is GeomKind.MESH
+
+    rod_seed = next(s for s in range(100, 120) if is_rod(s))
+    assert valid_grasps_of("poke_tool", "poke_tool", seed=rod_seed) >= 10
