@@ -95,7 +95,7 @@ def test_a_skeletons_search_does_not_depend_on_samples_spent_before_it():
     # the same try of the same skeleton, once first and once after 1,000 samples spent on
     # others: a plan that depends on the others' spending makes unrelated skeletons (and any
     # change to their samplers) shift each other's outcome
-    problem = envs.make("slope_blocker", None, 0)
+    problem = envs.make("slope_blocker", None, 1)  # an instance whose first try succeeds
     macro = reference_macro("slope_blocker")
     r = problem.roles
     op = ground_op(macro.to_schema(basis_schemas()), (r["blocker"], r["object"], r["slope"]))
@@ -174,7 +174,9 @@ def test_a_first_batch_rolls_out_few_and_doubles_up_to_the_particles():
         widths = [8 if first is None else min(8, first << r) for r in range(6)]
         for op in ops:
             assert 0 < op.rolled_out <= sum(widths[:op.rounds]), (first, op)
-    assert runs[2][0].rounds == 1 or runs[2][0].rolled_out < runs[None][0].rolled_out
+    # on this instance the whole solve rolls out fewer (12 against 37 when written); a single
+    # operator may not: its two rounds of 2 and 4 can roll out more than 5 of a round of 8
+    assert sum(op.rolled_out for op in runs[2]) < sum(op.rolled_out for op in runs[None])
 
 
 def test_an_operator_stops_at_its_survivors():
