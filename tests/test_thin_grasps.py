@@ -45,8 +45,9 @@ def valid_grasps_of(obj, name: str, config: grasp.GraspConfig = grasp.GraspConfi
 
 def test_raised_grasps_reach_bars_from_7_mm_and_not_thinner():
     assert grasp.CLEARANCE + grasp.MIN_GRIP_DEPTH == pytest.approx(0.007)
-    assert valid_grasps(0.008) >= 5
-    assert valid_grasps(0.008) > 3 * valid_grasps(0.008, grasp.GraspConfig(raise_max=0.0))
+    raised = valid_grasps(0.008)
+    assert raised >= 5
+    assert raised > 3 * valid_grasps(0.008, grasp.GraspConfig(raise_max=0.0))
     assert valid_grasps(0.006) == 0
 
 
