@@ -38,6 +38,9 @@ from mjx_tamp.sim import State
 from mjx_tamp.symbolic import abstract, hand_empty, holding, on
 from mjx_tamp.symbolic.atoms import Pred
 
+MUJOCO_SOLIMP = (0.9, 0.95, 0.001)
+"""MuJoCo's default contact impedance (dmin, dmax, width)."""
+
 SEEDS = range(5)
 
 
@@ -557,10 +560,17 @@ def test_center_of_mass_stand_is_tall_enough_for_a_vertical_grasp_of_the_documen
 
 
 def test_document_without_its_stiff_contacts_lets_the_fingers_through(monkeypatch):
-    """Why the document has its own contact time constant: under MuJoCo's default the squeeze
-    presses the pads through the 3 mm sheet until they meet."""
+    """Why the document has its own contact time constant: under MuJoCo's default contact
+    parameters (on the pads as well) the squeeze presses the pads through the 3 mm sheet until
+    they meet. The pads' own stiffer impedance (``panda.PAD_SOLIMP``) holds even such a sheet."""
     soft = dataclasses.replace(document(), contact_timeconst=None)
     monkeypatch.setitem(LIBRARY, "document", lambda: soft)
+    problem = envs.make("center_of_mass", "document", 0)
+    closed, _ = _close_on_document_edge(problem)
+    assert closed.qpos[problem.scene.finger_qpos_adr].sum() > 1e-3
+    assert holding("document") in atoms_of(problem, closed)
+    monkeypatch.setattr(panda, "PAD_SOLIMP", MUJOCO_SOLIMP)
+    monkeypatch.setattr(panda, "PAD_SOLMIX", 1.0)
     problem = envs.make("center_of_mass", "document", 0)
     closed, _ = _close_on_document_edge(problem)
     assert closed.qpos[problem.scene.finger_qpos_adr].sum() < 1e-3

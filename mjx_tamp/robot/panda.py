@@ -52,6 +52,15 @@ FINGER_KV = 150.0
 close at about 0.36 m/s (1.8 mm a 5 ms step; at 50 they reached 0.56 m/s and more): a pad that
 meets a thin tool's side near its top stops there instead of driving into it until the contact
 turns over the top and presses the tool into the table."""
+PAD_SOLIMP = (0.99, 0.999, 0.001)
+"""The finger pads' contact impedance (MuJoCo's solimp dmin, dmax, width; the default is 0.9,
+0.95, 0.001). MuJoCo's soft friction lets a contact under a steady tangential load creep at a
+rate that grows with 1 - d: at the default, a 550 g hook held near the end of its handle slid
+out of the fingers within a pull, and stiffer pad contacts keep it (docs/simulation.md)."""
+PAD_SOLMIX = 30.0
+"""The pads' solmix: their solimp outweighs an object's (MuJoCo's default solmix of 1) 30 to 1,
+while an object with its own contact time constant (``scene.SOLMIX_OWN``) still outweighs the
+pads."""
 N_ARM = 7
 REACH = 0.80
 """Horizontal distance (m) from the base within which IK finds a top-down hand pose at table
@@ -143,7 +152,7 @@ def panda_xml(base_pos=(0.0, 0.0, 0.0), gains: Gains = Gains(), arm_collides: bo
             f'range="0 {FINGER_TRAVEL}" damping="5" armature="1.0"/>',
             f'<geom name="{side}_finger_col" type="box" size="{fx} {fy} {fz}" '
             f'pos="0 {sign * fy} {fzc}" {grip} friction="1.2 0.02 0.001" condim="4" '
-            'rgba="0.25 0.25 0.28 1"/>',
+            f'solimp="{_fmt(PAD_SOLIMP)}" solmix="{PAD_SOLMIX:g}" rgba="0.25 0.25 0.28 1"/>',
             "</body>",
         ]
     parts.append("</body>")  # hand
