@@ -9,7 +9,8 @@ same settings, side by side. A composite task takes the suite of the mechanism w
 object plays (``hook_center_of_mass``: the hook's tools).
 
 One row per solve is appended to ``benchmarks/results/novel_objects.jsonl`` as it finishes
-(an interrupted run resumes: solves already in the log with the same settings are skipped),
+(an interrupted run resumes: solves already in the log with the same settings and commit are
+skipped),
 and a table is printed: solved counts, median samples, median wall seconds to a validated plan,
 and generic over learned for both with a paired bootstrap interval.
 
@@ -111,6 +112,15 @@ def key(row: dict) -> tuple:
     return (row["task"], row["object_file"], row["seed"], row["sampler"])
 
 
+def logged(log: list[dict], settings: dict, commit: str | None
+           ) -> tuple[dict[tuple, dict], set[tuple]]:
+    """The latest row of each solve in ``log`` at ``settings`` (what the table shows), and the
+    solves among them run at ``commit`` (what a run skips: an interrupted run resumes, a run at
+    a later commit, whose physics or samplers may differ, solves them again)."""
+    latest = {key(r): r for r in log if all(r.get(k) == v for k, v in settings.items())}
+    return latest, {k for k, r in latest.items() if r.get("commit") == commit}
+
+
 def _ratio(generic: list[dict], learned: list[dict], field: str) -> dict:
     """Generic's median over learned's (unsolved: the run's value, a lower bound for generic
     and an upper bound for learned as far as the time limit allows) and a paired interval."""
@@ -193,8 +203,8 @@ def main(argv=None) -> int:
                 "first_batch": args.first_batch, "survivors": args.survivors,
                 "backtracks": args.backtracks, "time_limit": args.time_limit,
                 "checkpoint": args.checkpoint, "variant": args.variant}
-    done = {key(r): r for r in rows.read(args.out)
-            if all(r.get(k) == v for k, v in settings.items())}
+    here = rows.commit()
+    done, ran = logged(rows.read(args.out), settings, here)
     if not args.report:
         seeds = range(HELD_OUT_SEEDS, HELD_OUT_SEEDS + args.seeds)
         todo = []
@@ -208,8 +218,9 @@ def main(argv=None) -> int:
             todo += [(task, f, s, smp) for f in rel for s in seeds for smp in args.samplers]
         command = shlex.join(["python", "benchmarks/novel_objects.py",
                               *(sys.argv[1:] if argv is None else argv)])
-        todo = [t for t in todo if t not in done]
-        print(f"{len(todo)} solves to run ({len(done)} already in {args.out})", flush=True)
+        todo = [t for t in todo if t not in ran]
+        print(f"{len(todo)} solves to run ({len(ran)} already in {args.out} at commit {here})",
+              flush=True)
         tasks = [sweep.Task("/".join(map(str, t)), {**settings, "task": t[0], "obj": t[1],
                                                     "seed": t[2], "sampler": t[3]})
                  for t in todo]

@@ -248,3 +248,20 @@ def test_the_throughput_benchmarks_append_a_row_per_case(tmp_path, monkeypatch):
     assert samplers.main(["--ik-only", "--quick", "--out", str(log)]) == 0
     (ik,) = rows.read(log)
     assert (ik["measure"], ik["targets"], ik["quick"]) == ("ik", 512, True)
+
+
+def test_novel_objects_resumes_only_the_solves_of_its_own_commit():
+    from benchmarks import novel_objects
+
+    settings = {"budget": 2000, "variant": None}
+    solve = {"task": "hook", "object_file": "a.toml", "seed": 2000, "sampler": "learned",
+             **settings}
+    log = [{**solve, "commit": "old", "samples": 5},
+           {**solve, "seed": 2001, "commit": "new", "samples": 7},
+           {**solve, "seed": 2002, "commit": "new", "budget": 10}]  # other settings
+    latest, ran = novel_objects.logged(log, settings, "new")
+    assert set(latest) == {("hook", "a.toml", 2000, "learned"), ("hook", "a.toml", 2001, "learned")}
+    assert ran == {("hook", "a.toml", 2001, "learned")}  # the old commit's solve runs again
+    log.append({**solve, "commit": "new", "samples": 6})
+    latest, ran = novel_objects.logged(log, settings, "new")
+    assert latest[("hook", "a.toml", 2000, "learned")]["samples"] == 6 and len(ran) == 2
