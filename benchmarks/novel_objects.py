@@ -116,9 +116,13 @@ def logged(log: list[dict], settings: dict, commit: str | None
            ) -> tuple[dict[tuple, dict], set[tuple]]:
     """The latest row of each solve in ``log`` at ``settings`` (what the table shows), and the
     solves among them run at ``commit`` (what a run skips: an interrupted run resumes, a run at
-    a later commit, whose physics or samplers may differ, solves them again)."""
+    a later commit, whose physics or samplers may differ, solves them again). ``+dirty`` is
+    ignored: the rows a run appends make its own checkout dirty."""
+    def base(c: str | None) -> str | None:
+        return None if c is None else c.removesuffix("+dirty")
+
     latest = {key(r): r for r in log if all(r.get(k) == v for k, v in settings.items())}
-    return latest, {k for k, r in latest.items() if r.get("commit") == commit}
+    return latest, {k for k, r in latest.items() if base(r.get("commit")) == base(commit)}
 
 
 def _ratio(generic: list[dict], learned: list[dict], field: str) -> dict:

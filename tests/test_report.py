@@ -258,10 +258,12 @@ def test_novel_objects_resumes_only_the_solves_of_its_own_commit():
              **settings}
     log = [{**solve, "commit": "old", "samples": 5},
            {**solve, "seed": 2001, "commit": "new", "samples": 7},
-           {**solve, "seed": 2002, "commit": "new", "budget": 10}]  # other settings
+           {**solve, "seed": 2002, "commit": "new", "budget": 10},  # other settings
+           {**solve, "seed": 2003, "commit": "new+dirty"}]  # its own rows made it dirty
     latest, ran = novel_objects.logged(log, settings, "new")
-    assert set(latest) == {("hook", "a.toml", 2000, "learned"), ("hook", "a.toml", 2001, "learned")}
-    assert ran == {("hook", "a.toml", 2001, "learned")}  # the old commit's solve runs again
+    solves = {("hook", "a.toml", s, "learned") for s in (2000, 2001, 2003)}
+    assert set(latest) == solves
+    assert ran == solves - {("hook", "a.toml", 2000, "learned")}  # the old commit's: again
     log.append({**solve, "commit": "new", "samples": 6})
-    latest, ran = novel_objects.logged(log, settings, "new")
-    assert latest[("hook", "a.toml", 2000, "learned")]["samples"] == 6 and len(ran) == 2
+    latest, ran = novel_objects.logged(log, settings, "new+dirty")
+    assert latest[("hook", "a.toml", 2000, "learned")]["samples"] == 6 and ran == solves
