@@ -1,6 +1,6 @@
 """Sweeps on a real two-node Ray cluster on 127.0.0.1 (started with the venv's ``ray start``,
 one CPU a node): a small self-play and a small planning-benchmark sweep joined by address, one
-worker killed mid-run, and every row arriving exactly once and equal to the serial run's. The
+its workers killed mid-run, and every row arriving exactly once and equal to the serial run's. The
 cluster is stopped by killing the processes this test started (their process groups and
 anything else under its own temp dir), never with ``ray stop``, which would stop every Ray on
 the machine."""
@@ -164,9 +164,14 @@ def test_a_two_node_cluster_gives_the_serial_rows_through_a_killed_worker(cluste
 
         rows = runner.run(planning.solve_seed, tasks, out=tmp_path / "cluster.jsonl")
         keys = [next(rows)["key"]]
-        os.kill(runner._pool.pids[0], signal.SIGKILL)  # a worker dies mid-sweep
+        # Both workers die mid-sweep. The one whose row came first is idle and is given the
+        # third task next, so at least that task fails and is tried again on a fresh worker;
+        # the other task, if still running, fails too (killing one worker alone raced with a
+        # task that had already finished).
+        for pid in runner._pool.pids:
+            os.kill(pid, signal.SIGKILL)
         keys += [r["key"] for r in rows]
-        assert runner._pool.replaced == 1, "the killed worker's task was not tried again"
+        assert 1 <= runner._pool.replaced <= 2, "a killed worker's task was not tried again"
     assert sorted(keys) == ["s0", "s1", "s2"], "a row lost or repeated"
     lines = (tmp_path / "cluster.jsonl").read_text().splitlines()[1:]
     assert sorted(json.loads(x)["key"] for x in lines) == ["s0", "s1", "s2"]
