@@ -1,6 +1,9 @@
 """Where JAX's persistent compilation cache lives."""
 
-from mjx_tamp.sim.cache import ENV_VAR, cache_dir, host_tag
+import pytest
+
+from mjx_tamp.errors import ConfigError
+from mjx_tamp.sim.cache import ENV_VAR, WRITE_MJX_VAR, cache_dir, host_tag, writes_mjx
 
 
 def test_the_cache_is_kept_per_host_cpu_and_can_be_turned_off(monkeypatch, tmp_path):
@@ -14,3 +17,16 @@ def test_the_cache_is_kept_per_host_cpu_and_can_be_turned_off(monkeypatch, tmp_p
     monkeypatch.delenv(ENV_VAR)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     assert cache_dir() == tmp_path / "mjx_tamp" / "jax" / host_tag()
+
+
+def test_mjx_executables_are_kept_out_on_the_cpu_unless_asked_for(monkeypatch):
+    # serialising them segfaulted inside jaxlib in long cold-cache processes on the CPU
+    monkeypatch.delenv(WRITE_MJX_VAR, raising=False)
+    assert not writes_mjx()  # the tests run on the CPU backend
+    monkeypatch.setenv(WRITE_MJX_VAR, "1")
+    assert writes_mjx()
+    monkeypatch.setenv(WRITE_MJX_VAR, "0")
+    assert not writes_mjx()
+    monkeypatch.setenv(WRITE_MJX_VAR, "yes")
+    with pytest.raises(ConfigError, match="must be 0 or 1"):
+        writes_mjx()

@@ -18,6 +18,8 @@ import os
 import platform
 from pathlib import Path
 
+from mjx_tamp.errors import ConfigError
+
 ENV_VAR = "MJX_TAMP_JAX_CACHE"
 _log = logging.getLogger(__name__)
 _enabled: Path | None = None
@@ -73,19 +75,34 @@ def enable_compilation_cache(part: str | None = None) -> Path | None:
 
 
 WRITE_MJX_VAR = "MJX_TAMP_CACHE_MJX"
-"""Set to 0 to keep MJX executables out of the persistent cache (:func:`not_written`)."""
+"""``1`` writes MJX executables to the persistent cache, ``0`` keeps them out; unset, they are
+written on an accelerator and kept out on the CPU (:func:`writes_mjx`)."""
+
+
+def writes_mjx() -> bool:
+    """Whether MJX rollout executables go to the persistent cache. On the CPU they are kept
+    out unless ``$MJX_TAMP_CACHE_MJX=1``: serialising one segfaulted inside jaxlib's
+    ``put_executable_and_time`` in long cold-cache processes with jaxlib 0.9.2 and again with
+    0.10.2 (a test process that had compiled many programs before), while MJX on a CPU is the
+    slower backend that ``auto`` does not pick. ``benchmarks/rollout_throughput.py
+    --cache-test`` writes and reloads them with the switch on."""
+    v = os.environ.get(WRITE_MJX_VAR, "").strip()
+    if v not in ("", "0", "1"):
+        raise ConfigError(f"${WRITE_MJX_VAR} must be 0 or 1 (or unset), got {v!r}")
+    if v:
+        return v == "1"
+    import jax
+
+    return jax.default_backend() != "cpu"
 
 
 @contextlib.contextmanager
 def not_written():
-    """With ``$MJX_TAMP_CACHE_MJX=0``, compiles inside are not written to the persistent cache
-    (their compile time is below the raised minimum); otherwise nothing changes. Serialising
-    MJX executables segfaulted inside jaxlib 0.9.2 (``put_executable_and_time``) in long
-    cold-cache runs; jaxlib 0.10.2 writes and reloads them (``benchmarks/rollout_throughput.py
-    --cache-test``), and the switch is kept for a jaxlib that does not."""
+    """Compiles inside are not written to the persistent cache (their compile time is below a
+    raised minimum) unless :func:`writes_mjx`; otherwise nothing changes."""
     import jax
 
-    if os.environ.get(WRITE_MJX_VAR, "").strip() != "0":
+    if writes_mjx():
         yield
         return
     old = jax.config.jax_persistent_cache_min_compile_time_secs
@@ -97,4 +114,4 @@ def not_written():
 
 
 __all__ = ["ENV_VAR", "WRITE_MJX_VAR", "cache_dir", "enable_compilation_cache", "host_tag",
-           "not_written"]
+           "not_written", "writes_mjx"]
