@@ -15,7 +15,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from mjx_tamp.errors import MjxTampError
+from mjx_tamp.errors import ConfigError, MjxTampError
 
 
 def _cmd_envs(args: argparse.Namespace) -> int:
@@ -44,8 +44,14 @@ def _cmd_render(args: argparse.Namespace) -> int:
     import envs
     from mjx_tamp.render import render_png
 
+    out = args.out or Path("out")
+    folder = out.is_dir() or not out.suffix  # the PNG gets its default name there
+    if not folder and out.suffix.lower() != ".png":
+        raise ConfigError(f"render writes a PNG: --out must end in .png or name a folder, "
+                          f"got {str(args.out)!r}")
     problem = envs.make(args.env, args.obj, args.seed)
-    out = args.out or Path("out") / f"{args.env}_{problem.variant}_s{args.seed}.png"
+    if folder:
+        out = out / f"{args.env}_{problem.variant}_s{args.seed}.png"
     path = render_png(problem.scene, problem.state, out, width=args.width, height=args.height)
     print(f"wrote {path}")
     return 0
@@ -316,7 +322,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("env")
     r.add_argument("--obj", default=None, help=OBJ_HELP)
     r.add_argument("--seed", type=int, default=0)
-    r.add_argument("--out", type=Path, default=None)
+    r.add_argument("--out", type=Path, default=None,
+                   help="a .png file, or a folder for it (default: out/)")
     r.add_argument("--width", type=int, default=640)
     r.add_argument("--height", type=int, default=480)
     r.set_defaults(func=_cmd_render)

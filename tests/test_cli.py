@@ -27,6 +27,9 @@ def test_render_writes_a_png_of_the_scene(tmp_path):
     img = np.asarray(Image.open(out))
     assert img.shape == (240, 320, 3)
     assert img.std() > 10  # a lit scene, not a blank frame
+    assert main(["render", "hook", "--out", str(tmp_path / "scenes"), "--width", "64",
+                 "--height", "48"]) == 0  # a folder: the PNG gets its default name in it
+    assert Image.open(tmp_path / "scenes" / "hook_l_stick_s0.png").size == (64, 48)
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -34,6 +37,7 @@ def test_render_writes_a_png_of_the_scene(tmp_path):
     (["render", "hook", "--obj", "teapot"],
      "allowed: caliper, hammer, hook_tool, l_stick, ladle, spoon"),
     (["render", "hook", "--seed", "-1"], "non-negative integer"),
+    (["render", "hook", "--out", "scene.jpg"], "--out must end in .png or name a folder"),
     (["solve", "hook", "--particles", "8", "--first-batch", "16"],
      "first_batch must be unset or an integer in [1, particles=8]"),
     (["solve", "hook", "--particles", "8", "--survivors", "0"],
