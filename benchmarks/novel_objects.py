@@ -6,7 +6,8 @@ parameters of the mechanism's training family (:mod:`envs.families`). Each is pu
 mechanism environment's varying role (the hook's tool, the edge's target, ...) and solved on
 held-out seeds with the learned samplers of a checkpoint and with the generic samplers, at the
 same settings, side by side. A composite task takes the suite of the mechanism whose role its
-object plays (``hook_center_of_mass``: the hook's tools).
+object plays (``hook_center_of_mass``: the hook's tools), or its own folder where those objects
+do not fit the task (``edge_lever``: flat weights narrow enough for the lever's guides).
 
 One row per solve is appended to ``benchmarks/results/novel_objects.jsonl`` as it finishes
 (an interrupted run resumes: solves already in the log with the same settings and commit are
@@ -53,8 +54,11 @@ LOG = rows.RESULTS / "novel_objects.jsonl"
 SUITE = Path(__file__).parent / "objects"
 HELD_OUT_SEEDS = 2000  # self-play uses 100 and up, learned_vs_generic 1000 and up
 COMPOSITE_SUITE = {"hook_center_of_mass": "hook", "poke_slope_blocker": "poke",
-                   "edge_lever": "edge"}
-"""The mechanism whose held-out objects a composite task's varying role takes."""
+                   "edge_lever": "edge_lever"}
+"""The suite folder of a composite task's varying role: the suite of the mechanism that acts on
+it, or one of its own where that mechanism's objects do not fit the task (edge_lever's weight
+must lie between the lever board's guides, 13.6 cm apart, and the edge's suite is 19-31 cm
+across)."""
 SAMPLERS = ("learned", "generic")
 
 

@@ -87,6 +87,9 @@ def main() -> None:
         "center_of_mass/paddle.obj": extrude(*tab_outline((0.18, 0.14), (0.1, 0.03)), 0.01),
         "edge/hexagon_tile.obj": extrude(regular(6, 0.11), fan(6), 0.01),
         "edge/cutting_board.obj": extrude(*tab_outline((0.3, 0.19), (0.08, 0.04)), 0.012),
+        "edge_lever/set_square.obj": extrude(
+            np.array([[0.0, 0.0], [0.15, 0.0], [0.0, 0.11]]) - [0.05, 0.11 / 3], fan(3), 0.006),
+        "edge_lever/stone_tile.obj": extrude(regular(8, 0.055, np.pi / 8), fan(8), 0.009),
         "poke/tapered_handle.obj": extrude(
             np.array([[-0.14, -0.016], [0.14, -0.007], [0.14, 0.007], [-0.14, 0.016]]), fan(4),
             0.018),
