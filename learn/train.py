@@ -6,8 +6,10 @@ instances, fits one mixture density network per continuous slot of the macro's s
 samples that reached the goal (or, while those are few, on those whose step succeeded), with
 ``--refine-seeds`` runs a second self-play round that draws from those samplers and refits on
 both rounds (where generic self-play rarely succeeds at a step, it leaves few winners to fit),
-and writes a versioned checkpoint directory: weights, the macro (with its steps naming the learned
-samplers), the feature specification, library versions and training metrics. It then solves
+with ``--samplers-from CHECKPOINT`` draws the first round from that checkpoint's samplers instead
+of the generic ones (to train over a family from what a mechanism already knows), and writes a
+versioned checkpoint directory: weights, the macro (with its steps naming the learned samplers),
+the feature specification, library versions and training metrics. It then solves
 validation seeds with the checkpoint (``--eval-seeds``; :mod:`learn.evaluate`) and records the
 report, and with ``--select-steps`` keeps a step's learned sampler only where the planner spends
 fewer samples with it than with the generic one. :func:`load_mechanism` turns a checkpoint back
@@ -57,6 +59,11 @@ class LearnConfig:
     refine: selfplay.SelfPlayConfig | None = None
     """A refinement round: self-play on these seeds with the samplers fit on the first round's
     data, then every step refit on both rounds' (None: one round, generic samplers only)."""
+    samplers_from: str | Path | None = None
+    """A checkpoint of the same mechanism whose learned samplers the first self-play round draws
+    from instead of the generic ones (None: generic): a mechanism whose generic samplers rarely
+    succeed on new objects (the hook's pull) gets its training data over a family from what it
+    already knows. The new samplers are fit on that round's data only."""
 
 
 def demo_problem(rec: Recording):
@@ -87,8 +94,16 @@ def _self_play(mechanism, config, log, data_dir, runner=None):
     log(f"induced {mechanism}: " + " -> ".join(f"{s.schema}({', '.join(s.args)})"
                                                for s in macro.steps))
     t_ind = time.perf_counter()
-    files = selfplay.collect(mechanism, macro, demo.roles, data_dir,
-                             config.selfplay, progress=log, runner=runner)
+    drawn = {}
+    if config.samplers_from is not None:  # the first round draws from a checkpoint's samplers
+        ck, candidates = config.samplers_from, config.selfplay.planner.candidates
+        lmacro, samplers = load_mechanism(ck, mechanism, candidates)
+        sha = checkpoint.read_meta(ck)["weights_sha256"]
+        log(f"self-play draws from the learned samplers of {ck} ({sha[:12]})")
+        drawn = dict(samplers=samplers, samplers_from=sha,
+                     source=sampler_source(ck, mechanism, candidates))
+    files = selfplay.collect(mechanism, lmacro if drawn else macro, demo.roles, data_dir,
+                             config.selfplay, progress=log, runner=runner, **drawn)
     return macro, demo, selfplay.load(files), t_ind - t0, time.perf_counter() - t_ind
 
 
@@ -216,6 +231,9 @@ def train_mechanism(mechanism: str, workdir: str | Path, config: LearnConfig = L
               "training_s": round(time.perf_counter() - t0 - t_ind - t_sp, 2)}
     extra = {"macro": macro_to_json(learned), "metrics": metrics, "timing": timing,
              "demo_roles": demo.roles, "selfplay": _selfplay_meta(config.selfplay)}
+    if config.samplers_from is not None:
+        extra["selfplay"]["samplers_from"] = checkpoint.read_meta(
+            config.samplers_from)["weights_sha256"]
     extra["trained_shapes"] = _shapes_meta(mechanism, extra, spec)
     checkpoint.save(workdir, models, mechanism, spec.to_dict(), extra, scorers)
     if config.refine is not None:
@@ -435,6 +453,9 @@ def main(argv: list[str] | None = None) -> int:
                         "rounds (0: none)")
     p.add_argument("--refine-solutions", type=int, default=8,
                    help="solutions per instance the refinement round collects")
+    p.add_argument("--samplers-from", type=Path, default=None, metavar="CHECKPOINT",
+                   help="self-play draws from this checkpoint's learned samplers instead of the "
+                        "generic ones (for training over a family what transfers from it)")
     sweep.add_sweep_arguments(p)
     args = p.parse_args(argv)
     try:  # bad settings (no seeds, no attempts, ...) are refused with a message, not a traceback
@@ -448,6 +469,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.refine_seeds < 0 or args.refine_solutions < 1:
             raise ConfigError(f"--refine-seeds must be >= 0 and --refine-solutions >= 1, got "
                               f"{args.refine_seeds} and {args.refine_solutions}")
+        if args.samplers_from is not None and args.scorers_for is not None:
+            raise ConfigError("--samplers-from trains the networks again; --scorers-for keeps "
+                              "them: use one or the other")
         if args.refine_seeds and args.scorers_for is not None:
             raise ConfigError("--refine-seeds trains the networks again; --scorers-for keeps "
                               "them: use one or the other")
@@ -461,7 +485,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg = LearnConfig(selfplay=sp, train=dataclasses.replace(LearnConfig().train,
                                                                  epochs=args.epochs),
                           eval_seeds=args.eval_seeds, select_steps=args.select_steps,
-                          refine=refine)
+                          refine=refine, samplers_from=args.samplers_from)
         out = args.out or default_checkpoint(args.mechanism)
         with sweep.runner_from_args(args) as runner:
             if args.scorers_for is not None:

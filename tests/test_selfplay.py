@@ -160,3 +160,12 @@ def test_a_refinement_round_draws_from_the_learned_samplers_and_refits_on_both(t
                          samplers=samplers, samplers_from="0" * 64)
     with pytest.raises(ConfigError, match="needs samplers_from"):
         selfplay.collect(MECHANISM, macro, roles, tmp_path / "other", refine, samplers=samplers)
+    # a first round may draw from a checkpoint's samplers instead (training over a family)
+    cfg = LearnConfig(selfplay=refine, scorers=False, train=TrainConfig(epochs=30, patience=10),
+                      samplers_from=ck)
+    ck2 = train_mechanism(MECHANISM, tmp_path / "ck2", cfg, data_dir=tmp_path / "sp2",
+                          log=lambda *_: None)
+    drawn = json.loads((tmp_path / "sp2" / selfplay.MANIFEST).read_text())["samplers_from"]
+    assert drawn == checkpoint.read_meta(ck2)["selfplay"]["samplers_from"] == meta["weights_sha256"]
+    third = selfplay.load(sorted((tmp_path / "sp2").glob("*.npz")))
+    assert third[place]["ok"].mean() > first_rows[place]["ok"].mean(), third[place]["ok"].mean()
