@@ -243,8 +243,10 @@ def test_shipped_checkpoints_have_a_learned_sampler_for_every_step(mechanism, sc
 def test_a_checkpoint_says_which_objects_its_samplers_saw():
     from learn.train import default_checkpoint, load_mechanism, trained_objects
 
+    # the named tools and a procedural family
     meta = json.loads((default_checkpoint("hook") / "meta.json").read_text())
-    assert trained_objects(meta) == {"?l_stick": {"l_stick"}, "?table": {"table"}}
+    assert trained_objects(meta) == {"?l_stick": {"l_stick", "hammer", "hook_tool"},
+                                     "?table": {"table"}}
     # named no objects: all of the environment's; the support is the scene's own
     meta = json.loads((default_checkpoint("edge") / "meta.json").read_text())
     assert trained_objects(meta) == {"?plate": {"plate", "calculator", "caliper", "document"},
@@ -257,4 +259,5 @@ def test_a_checkpoint_says_which_objects_its_samplers_saw():
     assert trained_objects({"mechanism": "hook"}) == {}  # a meta that does not say
     _, samplers = load_mechanism(default_checkpoint("hook"), "hook")
     pull = samplers["learned:hook/1"][SlotKind.CONTACT]
-    assert pull.trained_on == ({"l_stick"}, None, {"table"})  # (tool, target, table)
+    # (tool, target, table)
+    assert pull.trained_on == ({"l_stick", "hammer", "hook_tool"}, None, {"table"})

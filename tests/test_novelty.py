@@ -10,6 +10,7 @@ import pytest
 import envs
 from envs.families import FAMILIES
 from envs.objects import make_object
+from learn import checkpoint
 from learn.features import SHAPE_DIM, shape_features
 from learn.novelty import FAMILIAR, novelty
 from learn.train import default_checkpoint, load_mechanism, trained_shapes
@@ -43,7 +44,10 @@ def hook_pull():
 
 
 def test_the_shipped_hook_knows_its_stick_by_shape(hook_pull):
-    assert hook_pull.trained_shapes[0].shape == (1, SHAPE_DIM)
+    # the L-stick and the hammer, and one shape per seed of the hook_tool family
+    meta = checkpoint.read_meta(default_checkpoint("hook"))
+    n = 2 + len(meta["selfplay"]["procedural_seeds"])
+    assert hook_pull.trained_shapes[0].shape == (n, SHAPE_DIM)
     stick = envs.make("hook", "l_stick", 0).scene
     assert not hook_pull.unfamiliar(stick, ("l_stick", "target", "table"))
     ladle = envs.make("hook", "ladle", 0).scene
