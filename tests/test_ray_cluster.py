@@ -1,6 +1,6 @@
 """Sweeps on a real two-node Ray cluster on 127.0.0.1 (started with the venv's ``ray start``,
-one CPU a node): a small self-play and a small planning-benchmark sweep joined by address, one
-its workers killed mid-run, and every row arriving exactly once and equal to the serial run's. The
+one CPU a node): a small self-play and a small planning-benchmark sweep joined by address, its
+workers killed mid-run, and every row arriving exactly once and equal to the serial run's. The
 cluster is stopped by killing the processes this test started (their process groups and
 anything else under its own temp dir), never with ``ray stop``, which would stop every Ray on
 the machine."""
