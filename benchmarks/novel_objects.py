@@ -112,6 +112,22 @@ def solve_task(settings: dict) -> dict:
     return solve_one(s.pop("task"), s.pop("obj"), s.pop("seed"), s.pop("sampler"), s)
 
 
+def checkpoint_provenance(path: str | None) -> dict:
+    """For a run's checkpoint (None: the shipped ones, nothing to add): its weights' hash, as
+    in its ``meta.json``, and the shipped checkpoint directory holding the same weights, if
+    any (a checkpoint shipped after its run is named so in its rows by hand)."""
+    if path is None:
+        return {}
+    from learn import checkpoint
+    from learn.train import CHECKPOINTS
+
+    sha = checkpoint.read_meta(path)["weights_sha256"]
+    shipped = [d for d in sorted(CHECKPOINTS.iterdir()) if (d / "meta.json").is_file()
+               and checkpoint.read_meta(d)["weights_sha256"] == sha]
+    return {"checkpoint_weights_sha256": sha,
+            "checkpoint_shipped_as": f"learn/checkpoints/{shipped[0].name}" if shipped else None}
+
+
 def key(row: dict) -> tuple:
     return (row["task"], row["object_file"], row["seed"], row["sampler"])
 
@@ -211,6 +227,7 @@ def main(argv=None) -> int:
                 "first_batch": args.first_batch, "survivors": args.survivors,
                 "backtracks": args.backtracks, "time_limit": args.time_limit,
                 "checkpoint": args.checkpoint, "variant": args.variant}
+    provenance = checkpoint_provenance(args.checkpoint)
     here = rows.commit()
     done, ran = logged(rows.read(args.out), settings, here)
     if not args.report:
@@ -243,7 +260,7 @@ def main(argv=None) -> int:
                     print(f"  {result['key']}: failed ({result['error']})", file=sys.stderr)
                     continue
                 result.pop("key")
-                row = rows.append(args.out, {**result, "command": command})
+                row = rows.append(args.out, {**result, **provenance, "command": command})
                 done[key(row)] = row
                 print(f"  {row['task']} {row['object']} seed {row['seed']} {row['sampler']}: "
                       f"solved={row['solved']}, {row['samples']} samples, "

@@ -267,3 +267,21 @@ def test_novel_objects_resumes_only_the_solves_of_its_own_commit():
     log.append({**solve, "commit": "new", "samples": 6})
     latest, ran = novel_objects.logged(log, settings, "new+dirty")
     assert latest[("hook", "a.toml", 2000, "learned")]["samples"] == 6 and ran == solves
+
+
+def test_novel_objects_rows_name_the_weights_of_a_checkpoint_given(tmp_path):
+    import shutil
+
+    from benchmarks import novel_objects
+    from learn import checkpoint
+    from learn.train import default_checkpoint
+
+    assert novel_objects.checkpoint_provenance(None) == {}  # the shipped ones
+    shipped = default_checkpoint("hook")
+    copy = shutil.copytree(shipped, tmp_path / "hook")
+    sha = checkpoint.read_meta(shipped)["weights_sha256"]
+    assert novel_objects.checkpoint_provenance(str(copy)) == {
+        "checkpoint_weights_sha256": sha, "checkpoint_shipped_as": "learn/checkpoints/hook"}
+    meta = json.loads((copy / "meta.json").read_text())
+    (copy / "meta.json").write_text(json.dumps({**meta, "weights_sha256": "0" * 64}))
+    assert novel_objects.checkpoint_provenance(str(copy))["checkpoint_shipped_as"] is None
